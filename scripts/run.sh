@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# Set up, then run springmesh's main job. Extra arguments go to the command.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+if [ $# -eq 0 ]; then set -- table1; fi
+exec .venv/bin/springmesh "$@"

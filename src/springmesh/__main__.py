@@ -1,0 +1,3 @@
+from springmesh.cli import entry
+
+entry()

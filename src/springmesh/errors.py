@@ -1,0 +1,56 @@
+"""Errors that reach users: each names the parameter, the value and what is allowed."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class SpringmeshError(Exception):
+    """Base class for every error springmesh raises on purpose."""
+
+
+class ParameterError(SpringmeshError, ValueError):
+    """An input value outside what is allowed."""
+
+    def __init__(self, name: str, value: Any, allowed: str) -> None:
+        self.name = name
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"invalid {name}={value!r}: {allowed}")
+
+
+class SimulationError(SpringmeshError, RuntimeError):
+    """The simulation went numerically wrong (NaN, exploding speeds)."""
+
+
+def check_positive(name: str, value: float, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as float if finite and > 0 (or >= 0), else raise ParameterError."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(name, value, "must be a number") from None
+    ok = v >= 0 if allow_zero else v > 0
+    if not (v == v and abs(v) != float("inf") and ok):  # v == v rejects NaN
+        raise ParameterError(
+            name, value, "must be a finite number " + (">= 0" if allow_zero else "> 0")
+        )
+    return v
+
+
+def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise ParameterError(name, value, "must be one of " + ", ".join(map(repr, choices)))
+    return value
+
+
+def check_int(name: str, value: Any, minimum: int) -> int:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int,))
+        and not (hasattr(value, "__index__"))
+    ):
+        raise ParameterError(name, value, f"must be an integer >= {minimum}")
+    v = int(value)
+    if v < minimum:
+        raise ParameterError(name, value, f"must be an integer >= {minimum}")
+    return v

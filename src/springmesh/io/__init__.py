@@ -1,0 +1,29 @@
+"""Reading and writing springmesh files, always atomically."""
+
+from springmesh.io.atomic import atomic_open, atomic_write_bytes, atomic_write_text
+from springmesh.io.files import (
+    export,
+    from_dict,
+    height_colors,
+    load,
+    load_template,
+    save_template,
+    surface_mesh,
+    to_dict,
+    unity_to_zup,
+)
+
+__all__ = [
+    "atomic_open",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "export",
+    "from_dict",
+    "height_colors",
+    "load",
+    "load_template",
+    "save_template",
+    "surface_mesh",
+    "to_dict",
+    "unity_to_zup",
+]

@@ -1,0 +1,94 @@
+"""The command line: JSON output, exit codes, one-line errors."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from springmesh.cli import main
+
+
+def run(capsys, *args):
+    code = main(list(args))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_info_grid_json(capsys):
+    code, out, _ = run(capsys, "info", "grid", "--cells", "6", "7", "--json")
+    d = json.loads(out)
+    assert code == 0
+    assert (d["nodes"], d["links"], d["max_connectivity"]) == (56, 181, 8)
+    assert d["links_by_kind"] == {"straight": 97, "diagonal": 84}
+
+
+def test_info_beehive_json(capsys):
+    code, out, _ = run(capsys, "info", "beehive", "--cells", "6", "7", "--json")
+    d = json.loads(out)
+    assert (d["nodes"], d["links"], d["max_connectivity"]) == (28, 63, 6)
+
+
+def test_info_multilayer(capsys):
+    args = ["info", "multilayer", "--cells", "10", "10", "--layers", "3"]
+    code, out, _ = run(capsys, *args, "--interlayer", "vertical+4", "--json")
+    d = json.loads(out)
+    assert code == 0 and d["nodes"] == 363 and d["layers"] == 3
+    code, out, _ = run(capsys, *args)
+    assert code == 0 and "interlayer_diagonal" in out
+
+
+def test_export(tmp_path, capsys):
+    out_file = tmp_path / "mesh.obj"
+    code, out, _ = run(
+        capsys,
+        "export",
+        "grid",
+        "--cells",
+        "20",
+        "20",
+        "--size",
+        "20",
+        "20",
+        "--out",
+        str(out_file),
+    )
+    assert code == 0 and out_file.stat().st_size > 0
+
+
+def test_table1(capsys):
+    code, out, _ = run(capsys, "table1", "--json")
+    rows = json.loads(out)
+    assert code == 0 and rows[0]["links"] == 181 and rows[1]["links"] == 63
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["info", "grid", "--cells", "0", "3"], "cells"),
+        (["info", "grid"], "cells"),
+        (["info", "torus", "--cells", "3", "3"], "kind"),
+        (["info", "grid", "--cells", "3"], "--cells"),
+        (["info", "grid", "--cells", "3", "3", "--spacing", "-1"], "spacing"),
+        (["info", "grid", "--cells", "3", "3", "--bogus"], "bogus"),
+        (["export", "grid", "--cells", "2", "2", "--out", "x.stl"], "suffix"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(capsys, args, needle):
+    code, out, err = run(capsys, *args)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in err
+
+
+def test_help_and_console_script():
+    p = subprocess.run(
+        [sys.executable, "-m", "springmesh", "info", "--help"], capture_output=True, text=True
+    )
+    assert p.returncode == 0 and "--cells" in p.stdout
+    p = subprocess.run(
+        [sys.executable, "-m", "springmesh", "info", "grid", "--cells", "x", "2"],
+        capture_output=True,
+        text=True,
+    )
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
