@@ -170,6 +170,97 @@ def export(
     emit({"out": str(path), "nodes": top.n_nodes, "triangles": len(top.triangles)}, as_json)
 
 
+def _parse_assignments(items: list[str]) -> dict[str, Any]:
+    """``key=value`` strings to a dict, values parsed as JSON where they can be."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            from springmesh.errors import ParameterError
+
+            raise ParameterError("--material", item, "must be KEY=VALUE")
+        try:
+            out[key.replace("-", "_")] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key.replace("-", "_")] = raw
+    return out
+
+
+@app.command()
+def simulate(
+    kind: KindArg,
+    cells: Cells = None,
+    size: Size = None,
+    spacing: Spacing = None,
+    connectivity: Connectivity = 8,
+    layout: Layout = "paper",
+    layers: Layers = 2,
+    separation: Separation = None,
+    interlayer: Interlayer = None,
+    base: Base = "grid",
+    joint: Annotated[str, typer.Option(help="spring (Spring Joint) or configurable.")] = "spring",
+    spring_model: Annotated[
+        str, typer.Option(help="Spring Joint semantics: unity (coincident anchors) or axial.")
+    ] = "unity",
+    k: Annotated[float, typer.Option(help="Link stiffness [N/m].")] = 10.0,
+    c: Annotated[float, typer.Option(help="Link damping [N s/m].")] = 1.0,
+    diagonal_factor: Annotated[
+        float | None, typer.Option(help="k, c factor of diagonals (default sqrt 2).")
+    ] = None,
+    node_mass: Annotated[float, typer.Option(help="Node mass [kg].")] = 0.01,
+    radius: Annotated[
+        float | None, typer.Option(help="Node collider radius [m] (default: spacing).")
+    ] = None,
+    friction: Annotated[float, typer.Option(help="Node friction.")] = 0.6,
+    node_gravity: Annotated[bool, typer.Option(help="Gravity on the nodes.")] = False,
+    fixed: Annotated[
+        str, typer.Option(help="perimeter, none, edge-xmin, edge-xmax, edge-ymin, edge-ymax.")
+    ] = "perimeter",
+    freeze_rotation: Annotated[bool, typer.Option(help="Lock free nodes' rotation.")] = False,
+    colliders: Annotated[str, typer.Option(help="Node colliders on all layers or top.")] = "all",
+    material: Annotated[
+        list[str] | None, typer.Option(help="Any other material parameter, KEY=VALUE (repeat).")
+    ] = None,
+    cube_mass: Annotated[float, typer.Option(help="Load cube mass [kg]; 0 for none.")] = 0.0,
+    cube_edge: Annotated[float, typer.Option(help="Load cube edge [m].")] = 1.0,
+    profile: Annotated[str, typer.Option(help="Engine profile: unity or accurate.")] = "unity",
+    max_time: Annotated[float, typer.Option(help="Give up after this simulated time [s].")] = 60.0,
+    rest_speed: Annotated[float, typer.Option(help="Settled below this speed [m/s].")] = 1e-3,
+    hold: Annotated[float, typer.Option(help="... held for this long [s].")] = 0.5,
+    out: Annotated[
+        Path | None, typer.Option(help="Write the final state: .obj, .ply, .json or .npz.")
+    ] = None,
+    as_json: JsonOut = False,
+) -> None:
+    """Run one scenario to rest (cube dropped centred on the mesh) and print its measurements."""
+    from springmesh import io
+    from springmesh.engines import RestCriterion
+    from springmesh.experiment import run_scene
+    from springmesh.material import Material
+    from springmesh.scene import Box, Scene
+
+    top = build_topology(
+        kind, cells, size, spacing, connectivity, layout, layers, separation, interlayer, base,
+        tp.lattice.SQRT2 if diagonal_factor is None else diagonal_factor,
+    )  # fmt: skip
+    params: dict[str, Any] = dict(
+        joint=joint, spring_model=spring_model, k=k, c=c, diagonal_factor=diagonal_factor,
+        node_mass=node_mass, collider_radius=radius, friction=friction,
+        node_gravity=node_gravity, fixed=fixed, freeze_rotation=freeze_rotation,
+        colliders=colliders,
+    )  # fmt: skip
+    params.update(_parse_assignments(material or []))
+    mat = Material().replace(**params)
+    objects = (Box(edge=cube_edge, mass=cube_mass),) if cube_mass > 0 else ()
+    scene = Scene(top, mat, objects)
+    crit = RestCriterion(speed=rest_speed, hold=hold, max_time=max_time)
+    result, sim = run_scene(scene, criterion=crit, profile=profile)
+    data = result.to_dict()
+    if out is not None:
+        data["out"] = str(io.export(top, out, positions=sim.node_positions()))
+    emit(data, as_json, "simulation")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
     args = sys.argv[1:] if argv is None else list(argv)

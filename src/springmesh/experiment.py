@@ -1,0 +1,99 @@
+"""One scenario, run to rest and measured: the paper's protocol for a single case.
+
+Engine-independent: it drives any Simulation and reads measurements from state arrays.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from springmesh import engines, measure
+from springmesh.engines.base import RestCriterion
+from springmesh.scene import Scene
+
+
+@dataclasses.dataclass(frozen=True)
+class Result:
+    """What a settled (or not) scenario measured. Lengths in m, forces in N."""
+
+    d_mean: float  # mean downward deflection of the free nodes
+    k_eq: float  # m g / D_mean over the total load mass (inf without load)
+    settled: bool
+    reason: str  # "settled" or why not
+    sim_time: float
+    steps: int
+    wall_time: float  # stepping only [s]
+    build_time: float  # building the engine scene [s]
+    steps_per_second: float
+    max_deflection: float  # largest downward node displacement
+    load_height: float | None  # resting z of the first object's centre
+    contact_force: float | None  # upward contact force on the objects at the end
+    load_mass: float
+    engine: str
+    profile: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in dataclasses.asdict(self).items()
+        }
+
+
+def load_lost(sim: engines.Simulation) -> bool:
+    """True when an object fell through the mesh (below its lowest node by a clear margin)."""
+    scene = sim.scene
+    if not scene.objects:
+        return False
+    r = scene.material.radius(scene.topology)
+    z_low = sim.node_positions()[:, 2].min()
+    for i, o in enumerate(scene.objects):
+        if sim.object_poses()[i, 2] < z_low - 2 * r - 2 * o.half_height:
+            return True
+    return False
+
+
+def _lost_reason(sim: engines.Simulation) -> str | None:
+    return f"the load fell through the mesh at t={sim.time:.2f} s" if load_lost(sim) else None
+
+
+def run_scene(
+    scene: Scene,
+    engine: str = "physx",
+    criterion: RestCriterion | None = None,
+    **engine_options: Any,
+) -> tuple[Result, engines.Simulation]:
+    """Build ``scene`` in ``engine``, run it to rest, and measure."""
+    c = criterion or RestCriterion()
+    t0 = time.perf_counter()
+    sim = engines.build(scene, engine, **engine_options)
+    build_time = time.perf_counter() - t0
+
+    run = engines.run_until_rest(sim, c, stop=_lost_reason)
+    top = scene.topology
+    pos = sim.node_positions()
+    dm = measure.d_mean(top.positions, pos, scene.fixed)
+    mass = float(sum(o.mass for o in scene.objects))
+    forces = sim.contact_forces()
+    result = Result(
+        d_mean=dm,
+        k_eq=measure.k_eq(mass, dm, scene.gravity) if mass else float("inf"),
+        settled=run.settled,
+        reason=run.reason,
+        sim_time=run.sim_time,
+        steps=run.steps,
+        wall_time=run.wall_time,
+        build_time=build_time,
+        steps_per_second=run.steps_per_second,
+        max_deflection=float(measure.node_deformation(top.positions, pos).max(initial=0.0)),
+        load_height=float(sim.object_poses()[0, 2]) if scene.objects else None,
+        contact_force=float(np.sum(forces[:, 2])) if scene.objects else None,
+        load_mass=mass,
+        engine=sim.engine,
+        profile=getattr(getattr(sim, "profile", None), "name", ""),
+    )
+    return result, sim

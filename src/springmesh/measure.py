@@ -1,0 +1,78 @@
+"""Measurements: pure functions of state arrays (no engine, no scene objects needed).
+
+Sign convention: displacements and D_mean are positive downward (a load pushes the mesh down).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from springmesh.scene import GRAVITY
+
+
+def node_deformation(reference: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """(N,) vertical displacement of each node from its reference height, positive downward."""
+    return np.asarray(reference)[:, 2] - np.asarray(positions)[:, 2]
+
+
+def d_mean(reference: np.ndarray, positions: np.ndarray, fixed: np.ndarray) -> float:
+    """Mean deflection D_mean over the non-fixed nodes [m], positive downward (paper eq. 1)."""
+    free = ~np.asarray(fixed, dtype=bool)
+    if not free.any():
+        return 0.0
+    return float(node_deformation(reference, positions)[free].mean())
+
+
+def k_eq(mass: float, d_mean_value: float, g: float = GRAVITY) -> float:
+    """Equivalent stiffness K_eq = m g / D_mean [N/m]; inf when nothing deflects."""
+    return float(mass * g / d_mean_value) if d_mean_value > 0 else float("inf")
+
+
+def link_vectors(links: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """(M, 3) vector from each link's first node to its second."""
+    p = np.asarray(positions)
+    return p[links[:, 1]] - p[links[:, 0]]
+
+
+def link_elongation(
+    links: np.ndarray, rest_length: np.ndarray, positions: np.ndarray
+) -> np.ndarray:
+    """(M,) length minus rest length [m] (axial strain times rest length)."""
+    return np.linalg.norm(link_vectors(links, positions), axis=1) - rest_length
+
+
+def link_forces(
+    links: np.ndarray,
+    reference: np.ndarray,
+    positions: np.ndarray,
+    stiffness: np.ndarray,
+    model: str = "axial",
+) -> np.ndarray:
+    """(M,) static spring force magnitude [N] of each link.
+
+    model "axial": k * (length - rest length), positive in tension.
+    model "unity": coincident-anchor spring, k * |relative displacement since start|.
+    """
+    if model == "axial":
+        rest = np.linalg.norm(link_vectors(links, reference), axis=1)
+        return stiffness * link_elongation(links, rest, positions)
+    rel = link_vectors(links, positions) - link_vectors(links, reference)
+    return stiffness * np.linalg.norm(rel, axis=1)
+
+
+def max_speed(velocities: np.ndarray) -> float:
+    v = np.asarray(velocities)
+    return float(np.sqrt((v * v).sum(axis=1).max())) if len(v) else 0.0
+
+
+def centre_line_profile(
+    reference: np.ndarray, positions: np.ndarray, layer_mask: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Deflection along the mesh's centre line y = y_mid: (x, downward displacement), sorted."""
+    ref = np.asarray(reference)
+    mask = np.ones(len(ref), bool) if layer_mask is None else np.asarray(layer_mask, bool)
+    y = ref[:, 1]
+    y_mid = ref[mask, 1][np.argmin(np.abs(ref[mask, 1] - (y[mask].max() + y[mask].min()) / 2))]
+    on = mask & np.isclose(y, y_mid)
+    order = np.argsort(ref[on, 0])
+    return ref[on, 0][order], node_deformation(ref, positions)[on][order]
