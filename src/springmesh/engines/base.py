@@ -83,7 +83,8 @@ class RunResult:
 
 
 def check_state(sim: Simulation, explode_speed: float = 1e3) -> float:
-    """Largest free-node or object speed; raises SimulationError on NaN or explosion."""
+    """Largest free-node or object speed the engine reports; raises SimulationError on NaN
+    or on a speed above ``explode_speed``."""
     fixed = sim.scene.fixed
     pos = sim.node_positions()
     vel = np.concatenate([sim.node_velocities()[~fixed], sim.object_velocities()])
@@ -94,6 +95,11 @@ def check_state(sim: Simulation, explode_speed: float = 1e3) -> float:
             + stability_hint(sim.scene)
         )
     return speed
+
+
+def _points(sim: Simulation) -> np.ndarray:
+    """Free-node and object centres: what must stop moving for the scene to be at rest."""
+    return np.concatenate([sim.node_positions()[~sim.scene.fixed], sim.object_poses()[:, :3]])
 
 
 def stability_hint(scene: Scene) -> str:
@@ -119,14 +125,21 @@ def run_until_rest(
     t0 = time.perf_counter()
     start_time = sim.time
     calm_since: float | None = None
-    speed = check_state(sim, c.explode_speed)
+    check_state(sim, c.explode_speed)
+    # Rest is judged on how far things move between checks, not on reported velocities:
+    # TGS reports a residual velocity (about g*dt/2) for a body resting on springs.
+    before, t_before = _points(sim), sim.time
+    speed = float("inf")
     settled, reason = False, ""
     while True:
         if sim.time - start_time >= c.max_time - 1e-9:
             reason = f"not settled after {c.max_time:g} s (max speed {speed:.3g} m/s)"
             break
         sim.step(c.check_every)
-        speed = check_state(sim, c.explode_speed)
+        check_state(sim, c.explode_speed)
+        now = _points(sim)
+        speed = measure.max_speed((now - before) / (sim.time - t_before))
+        before, t_before = now, sim.time
         why = stop(sim) if stop is not None else None
         if why:
             reason = why
