@@ -261,6 +261,15 @@ def simulate(
     emit(data, as_json, "simulation")
 
 
+def _register_extensions() -> None:
+    from springmesh.viewer.cli import register
+
+    register(app)
+
+
+_register_extensions()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
     args = sys.argv[1:] if argv is None else list(argv)

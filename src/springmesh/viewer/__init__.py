@@ -1,0 +1,1 @@
+"""Live browser viewer (viser) and the scripted gripper demo."""
