@@ -1,0 +1,94 @@
+"""The static-equilibrium oracle against closed forms, and PhysX against the oracle."""
+
+import numpy as np
+import pytest
+
+import springmesh as sm
+from springmesh import oracle
+from springmesh.engines import RestCriterion
+from springmesh.experiment import run_scene
+from springmesh.scene import Box, Scene
+from springmesh.topology import LinkKind, Topology
+
+
+def vertical_chain(n: int, spacing: float = 1.0) -> Topology:
+    """n nodes hanging straight down from node 0, one link between neighbours."""
+    pos = np.zeros((n, 3))
+    pos[:, 2] = -spacing * np.arange(n)
+    links = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
+    return Topology(
+        kind="grid", positions=pos, layer=np.zeros(n), grid_index=np.zeros((n, 2)),
+        perimeter=np.arange(n) == 0, links=links,
+        link_kind=np.full(n - 1, LinkKind.STRAIGHT), rest_length=np.full(n - 1, spacing),
+        stiffness_factor=np.ones(n - 1), link_layer=np.zeros(n - 1),
+        triangles=np.zeros((0, 3)), triangle_layer=np.zeros(0), spacing=spacing, cells=(1, n - 1),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("model", ["axial", "unity"])
+@pytest.mark.parametrize("n", [2, 5])
+def test_chain_matches_closed_form(model, n):
+    top = vertical_chain(n)
+    mat = sm.Material(k=7.0, node_mass=0.3, node_gravity=True, spring_model=model, tolerance=0)
+    res = oracle.solve(Scene(top, mat))
+    # Link i carries the weight of the n-1-i nodes below it.
+    ext = np.cumsum([(n - 1 - i) * 0.3 * 9.81 / 7.0 for i in range(n - 1)])
+    np.testing.assert_allclose(res.positions[1:, 2], -np.arange(1, n) - ext, rtol=1e-7)
+
+
+def test_unity_tolerance_is_a_dead_zone():
+    top = vertical_chain(2)
+    mat = sm.Material(k=10.0, node_mass=1.0, node_gravity=True, tolerance=0.025)
+    res = oracle.solve(Scene(top, mat))
+    assert res.positions[1, 2] == pytest.approx(-1 - 0.981 - 0.025, rel=1e-7)
+
+
+def test_unity_single_node_on_eight_springs():
+    top = sm.grid((2, 2))
+    mat = sm.Material(node_gravity=True, node_mass=1.0, tolerance=0.0)
+    res = oracle.solve(Scene(top, mat))
+    assert -res.positions[4, 2] == pytest.approx(9.81 / (40 + 40 * np.sqrt(2)), rel=1e-7)
+
+
+def _membrane_exponent(model: str) -> float:
+    top = sm.grid((10, 10), size=(20, 20))
+    mat = sm.Material(spring_model=model, tolerance=0.0)
+    forces, d = [], []
+    for m in (0.1, 0.3, 1.0):
+        res = oracle.solve(Scene(top, mat, (Box(edge=2, mass=m),)))
+        assert res.contact_force == pytest.approx(m * 9.81, rel=1e-3)  # the cube is carried
+        forces.append(m * 9.81)
+        d.append(res.d_mean)
+    return float(np.polyfit(np.log(forces), np.log(d), 1)[0])
+
+
+def test_pretensionless_membrane_follows_the_cube_root_law():
+    # A flat network of axial springs without pretension has no linear stiffness:
+    # deflection grows like F^(1/3). The coincident-anchor spring is linear: F^1.
+    assert _membrane_exponent("axial") == pytest.approx(1 / 3, abs=0.03)
+    assert _membrane_exponent("unity") == pytest.approx(1.0, abs=1e-3)
+
+
+def test_penalty_has_converged():
+    top = sm.grid((6, 6))
+    scene = Scene(top, sm.Material(spring_model="axial"), (Box(edge=2, mass=1.0),))
+    res = oracle.solve(scene)
+    stiffer = oracle.solve(scene, penalty=res.penalty * 100)
+    assert stiffer.d_mean == pytest.approx(res.d_mean, rel=1e-4)
+
+
+@pytest.mark.parametrize("cells, edge", [((6, 6), 2.0), ((8, 8), 2.0)])
+def test_physx_axial_matches_the_oracle(cells, edge):
+    top = sm.grid(cells)
+    mat = sm.Material(spring_model="axial", freeze_rotation=True, collider_radius=0.5)
+    scene = Scene(top, mat, (Box(edge=edge, mass=1.0),))
+    expected = oracle.solve(scene).d_mean
+    result, _ = run_scene(scene, profile="unity", criterion=RestCriterion(max_time=30))
+    assert result.settled, result.reason
+    assert result.d_mean == pytest.approx(expected, rel=0.02)
+
+
+def test_oracle_rejects_what_it_cannot_model():
+    top = sm.grid((2, 2))
+    with pytest.raises(sm.ParameterError, match="objects"):
+        oracle.solve(Scene(top, sm.Material(), (Box(), Box())))
