@@ -3,5 +3,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-if [ $# -eq 0 ]; then set -- table1; fi
+if [ $# -eq 0 ]; then set -- reproduce; fi
 exec .venv/bin/springmesh "$@"

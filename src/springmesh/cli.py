@@ -261,6 +261,29 @@ def simulate(
     emit(data, as_json, "simulation")
 
 
+@app.command()
+def reproduce(
+    full: Annotated[bool, typer.Option("--full", help="Every case of the paper (180).")] = False,
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("results"),
+    workers: Annotated[int, typer.Option(help="Parallel local processes.")] = 2,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar on stderr.")] = True,
+    as_json: JsonOut = False,
+) -> None:
+    """Reproduce the paper's section 4: cases, oracle, experiments, tables and plots.
+
+    The default is a quick selection (minutes on 2 cores); finished cases are kept in OUT and
+    skipped on a rerun.
+    """
+    from springmesh.errors import ParameterError
+    from springmesh.reproduce import reproduce as run
+
+    if workers < 1:
+        raise ParameterError("workers", workers, "must be >= 1")
+    report = run(out, full=full, workers=workers, progress=progress and not as_json)
+    files = sorted(str(p) for p in Path(out).iterdir() if p.is_file())
+    emit({"report": str(report), "files": files}, as_json, "reproduction")
+
+
 def _register_extensions() -> None:
     from springmesh.viewer.cli import register
 

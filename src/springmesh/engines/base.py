@@ -48,6 +48,9 @@ class Simulation(Protocol):
     def contact_forces(self) -> np.ndarray:
         """(K, 3) net contact force on each object over the last step [N]."""
 
+    def set_node_forces(self, forces: np.ndarray | None) -> None:
+        """External forces (N, 3) [N] on the nodes at every step until changed; None: none."""
+
 
 @dataclasses.dataclass(frozen=True)
 class RestCriterion:

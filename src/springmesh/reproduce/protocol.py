@@ -1,0 +1,230 @@
+"""The paper's experiment protocol (section 4.1): cases, one case run, many cases in parallel.
+
+Each finished case is written atomically to ``<out>/cases/<id>.json``; a rerun skips cases
+whose file is there with the same inputs, so a killed run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from springmesh.errors import ParameterError, check_choice, check_positive
+from springmesh.io import atomic_write_text
+from springmesh.reproduce import paper
+
+# The three Spring/Configurable Joint set-ups. "sj-unity" is the original's SJ bed (Unity's
+# coincident-anchor Spring Joint, interior rotation frozen), what the paper's Unity runs used;
+# "sj-axial" is the axial spring the paper's text describes; "cj" the Configurable Joint scene.
+JOINTS: dict[str, dict[str, Any]] = {
+    "sj-unity": dict(joint="spring", spring_model="unity", freeze_rotation=True),
+    "sj-axial": dict(joint="spring", spring_model="axial", freeze_rotation=True),
+    "cj": dict(joint="configurable"),
+}
+ORACLE_MODEL = {"sj-unity": "unity", "sj-axial": "axial"}  # the CJ has no oracle
+PROTOCOL_VERSION = 1
+
+
+@dataclasses.dataclass(frozen=True, order=True)
+class Case:
+    joint: str
+    cells: int
+    cube_mass: float
+    cube_edge: float
+    scale: float = 1.0  # geometry and load scale (section 5: 1, 0.1, 0.01)
+    profile: str = "unity"
+
+    def __post_init__(self) -> None:
+        check_choice("joint", self.joint, tuple(JOINTS))
+        if int(self.cells) < 1:
+            raise ParameterError("cells", self.cells, "must be >= 1")
+        check_positive("cube_mass", self.cube_mass)
+        check_positive("cube_edge", self.cube_edge)
+        check_positive("scale", self.scale)
+
+    @property
+    def id(self) -> str:
+        s = f"{self.joint}_c{self.cells}_m{self.cube_mass:g}_e{self.cube_edge:g}"
+        if self.scale != 1.0:
+            s += f"_s{self.scale:g}"
+        return s + ("" if self.profile == "unity" else f"_{self.profile}")
+
+    def inputs(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["protocol_version"] = PROTOCOL_VERSION
+        return d
+
+
+def paper_cases(joints: Iterable[str] = tuple(JOINTS)) -> list[Case]:
+    """Every case of the paper's section 4: resolutions x masses x edges, per joint set-up."""
+    return [
+        Case(j, c, m, e)
+        for j in joints
+        for c in paper.RESOLUTIONS
+        for m in paper.CUBE_MASSES
+        for e in paper.CUBE_EDGES
+    ]
+
+
+def quick_cases() -> list[Case]:
+    """A selection that finishes in minutes: 10 kg over every edge at 5, 10 and 20 cells
+    (Tables 2 and 4), and 1 and 5 kg with the 4 m cube at 10 and 20 cells (Tables 3 and 5)."""
+    out = []
+    for j in JOINTS:
+        out += [Case(j, c, 10.0, e) for c in (5, 10, 20) for e in paper.CUBE_EDGES]
+        out += [Case(j, c, m, 4.0) for c in (10, 20) for m in (1.0, 5.0)]
+    return out
+
+
+def build_scene(case: Case):
+    import springmesh as sm
+    from springmesh.scene import Box, Scene
+
+    size = paper.MESH_SIZE * case.scale
+    top = sm.grid((case.cells, case.cells), size=(size, size))
+    mat = sm.Material(k=paper.K, c=paper.K / 10, **JOINTS[case.joint])
+    cube = Box(edge=case.cube_edge * case.scale, mass=case.cube_mass * case.scale)
+    return Scene(top, mat, (cube,))
+
+
+def run_case(case: Case, max_time: float = 60.0) -> dict[str, Any]:
+    """Run one case in PhysX (and its oracle, for the Spring Joints); a JSON-ready record."""
+    from springmesh import measure, oracle
+    from springmesh.engines import RestCriterion
+    from springmesh.experiment import run_scene
+
+    scene = build_scene(case)
+    top = scene.topology
+    result, sim = run_scene(scene, criterion=RestCriterion(max_time=max_time), profile=case.profile)
+    pos = sim.node_positions()
+    ok = result.settled
+    x, w = measure.centre_line_profile(top.positions, pos)
+    row: dict[str, Any] = case.inputs()
+    row.update(
+        id=case.id,
+        nodes=top.n_nodes,
+        links=top.n_links,
+        spacing=top.spacing,
+        d_mean=result.d_mean if ok else None,
+        k_eq=result.k_eq if ok and math.isfinite(result.k_eq) else None,
+        d_mean_at_stop=result.d_mean,
+        settled=ok,
+        reason=result.reason,
+        sim_time=result.sim_time,
+        wall_time=result.wall_time,
+        build_time=result.build_time,
+        steps_per_second=result.steps_per_second,
+        load_height=result.load_height,
+        contact_force=result.contact_force,
+        max_deflection=result.max_deflection,
+        profile_x=x.tolist(),
+        profile_w=w.tolist(),
+    )
+    if case.joint in ORACLE_MODEL:
+        o = oracle.solve(scene, spring_model=ORACLE_MODEL[case.joint])
+        ox, ow = measure.centre_line_profile(top.positions, o.positions)
+        row.update(
+            oracle_d_mean=o.d_mean,
+            oracle_k_eq=o.k_eq,
+            oracle_rel_err=(result.d_mean / o.d_mean - 1.0) if ok and o.d_mean > 0 else None,
+            oracle_profile_w=ow.tolist(),
+        )
+    else:
+        row.update(oracle_d_mean=None, oracle_k_eq=None, oracle_rel_err=None)
+    return row
+
+
+def _run_and_save(case: Case, out: str, max_time: float) -> dict[str, Any]:
+    row = run_case(case, max_time)
+    atomic_write_text(Path(out) / "cases" / f"{case.id}.json", json.dumps(row))
+    return row
+
+
+def load_done(case: Case, out: Path) -> dict[str, Any] | None:
+    """The stored record of ``case``, if there is one with the same inputs."""
+    path = out / "cases" / f"{case.id}.json"
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return row if all(row.get(k) == v for k, v in case.inputs().items()) else None
+
+
+def run_cases(
+    cases: Sequence[Case],
+    out: str | os.PathLike,
+    workers: int = 2,
+    max_time: float = 60.0,
+    progress: bool = True,
+    on_done: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run every case not already stored in ``out``, in parallel processes; all records."""
+    out = Path(out)
+    (out / "cases").mkdir(parents=True, exist_ok=True)
+    rows = {c.id: r for c in cases if (r := load_done(c, out)) is not None}
+    todo = [c for c in cases if c.id not in rows]
+    # Big meshes first, so that the pool does not end waiting on one long case.
+    todo.sort(key=lambda c: (-c.cells, c.joint != "cj", c.id))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(cases), initial=len(rows), unit="case", desc="reproduce")
+    if todo:
+        if workers <= 1:
+            for c in todo:
+                rows[c.id] = _run_and_save(c, str(out), max_time)
+                if bar:
+                    bar.update()
+                if on_done:
+                    on_done(rows[c.id])
+        else:
+            import multiprocessing as mp
+
+            # spawn: a fresh interpreter per worker, nothing of PhysX inherited by fork.
+            ctx = mp.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                futures = {pool.submit(_run_and_save, c, str(out), max_time): c for c in todo}
+                for f in as_completed(futures):
+                    row = f.result()
+                    rows[row["id"]] = row
+                    if bar:
+                        bar.update()
+                    if on_done:
+                        on_done(row)
+    if bar:
+        bar.close()
+    return [rows[c.id] for c in cases]
+
+
+CSV_COLUMNS = (
+    "id", "joint", "cells", "cube_mass", "cube_edge", "scale", "profile", "nodes", "links",
+    "spacing", "d_mean", "k_eq", "settled", "reason", "sim_time", "wall_time", "build_time",
+    "steps_per_second", "load_height", "contact_force", "max_deflection", "d_mean_at_stop",
+    "oracle_d_mean", "oracle_k_eq", "oracle_rel_err",
+)  # fmt: skip
+
+
+def write_csv(rows: Sequence[dict[str, Any]], path: str | os.PathLike) -> None:
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_COLUMNS})
+    atomic_write_text(path, buf.getvalue())
+
+
+def mean_or_none(values: Iterable[float | None]) -> float | None:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    return float(np.mean(v)) if v else None
