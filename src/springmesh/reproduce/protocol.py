@@ -99,11 +99,33 @@ def run_case(case: Case, max_time: float = 60.0) -> dict[str, Any]:
     """Run one case in PhysX (and its oracle, for the Spring Joints); a JSON-ready record."""
     from springmesh import measure, oracle
     from springmesh.engines import RestCriterion
+    from springmesh.errors import SimulationError
     from springmesh.experiment import run_scene
 
     scene = build_scene(case)
     top = scene.topology
-    result, sim = run_scene(scene, criterion=RestCriterion(max_time=max_time), profile=case.profile)
+    try:
+        result, sim = run_scene(
+            scene, criterion=RestCriterion(max_time=max_time), profile=case.profile
+        )
+    except SimulationError as e:  # recorded, not fatal: the other cases still run
+        row = case.inputs()
+        row.update(
+            id=case.id,
+            nodes=top.n_nodes,
+            links=top.n_links,
+            spacing=top.spacing,
+            d_mean=None,
+            k_eq=None,
+            settled=False,
+            reason=str(e),
+            profile_x=[],
+            profile_w=[],
+            oracle_d_mean=None,
+            oracle_k_eq=None,
+            oracle_rel_err=None,
+        )
+        return row
     pos = sim.node_positions()
     ok = result.settled
     x, w = measure.centre_line_profile(top.positions, pos)
