@@ -18,6 +18,16 @@ GRAVITY = 9.81  # m/s^2, as in the original project
 DT = 0.01  # s, the paper's fixed step
 
 
+def _check_body(o) -> None:
+    """Shared checks of a rigid object: mass, material, pose (normalised in place)."""
+    check_positive("mass", o.mass)
+    check_positive("friction", o.friction, allow_zero=True)
+    check_positive("bounciness", o.bounciness, allow_zero=True)
+    pos, q = _pose(o.position, o.quaternion)
+    object.__setattr__(o, "position", pos)
+    object.__setattr__(o, "quaternion", q)
+
+
 def _pose(position: Sequence[float] | None, quat: Sequence[float]) -> tuple:
     if position is not None:
         p = np.asarray(position, dtype=float)
@@ -48,12 +58,7 @@ class Box:
         object.__setattr__(
             self, "edge", tuple(map(float, e)) if np.ndim(self.edge) else float(e[0])
         )
-        check_positive("mass", self.mass)
-        check_positive("friction", self.friction, allow_zero=True)
-        check_positive("bounciness", self.bounciness, allow_zero=True)
-        pos, q = _pose(self.position, self.quaternion)
-        object.__setattr__(self, "position", pos)
-        object.__setattr__(self, "quaternion", q)
+        _check_body(self)
 
     @property
     def half_size(self) -> np.ndarray:
@@ -78,12 +83,7 @@ class Sphere:
 
     def __post_init__(self) -> None:
         check_positive("radius", self.radius)
-        check_positive("mass", self.mass)
-        check_positive("friction", self.friction, allow_zero=True)
-        check_positive("bounciness", self.bounciness, allow_zero=True)
-        pos, q = _pose(self.position, self.quaternion)
-        object.__setattr__(self, "position", pos)
-        object.__setattr__(self, "quaternion", q)
+        _check_body(self)
 
     @property
     def half_height(self) -> float:

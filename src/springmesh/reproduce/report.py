@@ -138,6 +138,17 @@ def _savefig(fig, path: Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+def _finish(fig, ax, out: Path, name: str, made: list[str], fontsize: int = 7) -> None:
+    """Grid, legend, write the PNG atomically, close, and list it."""
+    import matplotlib.pyplot as plt
+
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=fontsize)
+    _savefig(fig, out / name)
+    plt.close(fig)
+    made.append(name)
+
+
 def plots(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: Path) -> list[str]:
     import matplotlib
 
@@ -178,8 +189,11 @@ def plots(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: Path) -> li
                     label=f"paper, cube {e:g}",
                 )
             if key == "d_mean" and joint != "cj":
-                pts = [(c, idx[(joint, c, 10.0, 4.0)].get("oracle_d_mean"))
-                       for c in paper.RESOLUTIONS if (joint, c, 10.0, 4.0) in idx]
+                pts = [
+                    (c, idx[(joint, c, 10.0, 4.0)].get("oracle_d_mean"))
+                    for c in paper.RESOLUTIONS
+                    if (joint, c, 10.0, 4.0) in idx
+                ]
                 if pts:
                     ax.plot(*zip(*pts, strict=True), "k:", label="oracle, cube 4")
             ax.set_title(f"{LABEL[joint]}, 10 kg")
@@ -220,11 +234,7 @@ def plots(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: Path) -> li
     )
     ax.set_xlabel("cube mass [kg]")
     ax.set_ylabel("mean K_eq [N/m]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    _savefig(fig, out / "k_eq_vs_load.png")
-    plt.close(fig)
-    made.append("k_eq_vs_load.png")
+    _finish(fig, ax, out, "k_eq_vs_load.png", made)
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for i, joint in enumerate(JOINTS):
@@ -245,11 +255,7 @@ def plots(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: Path) -> li
     ax.set_xlabel("x along the centre line [m]")
     ax.set_ylabel("deflection, down [m]")
     ax.set_title("10 kg cube, edge 4 m")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    _savefig(fig, out / "deflection_profile.png")
-    plt.close(fig)
-    made.append("deflection_profile.png")
+    _finish(fig, ax, out, "deflection_profile.png", made)
 
     if "fig4" in exps:
         f4 = exps["fig4"]
@@ -261,11 +267,7 @@ def plots(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: Path) -> li
         ax.set_xlabel("time [s]")
         ax.set_ylabel("tip sag [m]")
         ax.set_title(f"Sheet held by one edge ({f4['size']:g} m, k = {f4['k']:g} N/m)")
-        ax.grid(alpha=0.3)
-        ax.legend()
-        _savefig(fig, out / "fig4_tip_sag.png")
-        plt.close(fig)
-        made.append("fig4_tip_sag.png")
+        _finish(fig, ax, out, "fig4_tip_sag.png", made)
     return made
 
 
