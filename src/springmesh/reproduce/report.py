@@ -385,11 +385,12 @@ def write(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: str | os.Pa
         "| set-up | cells | cube | loads | b (PhysX) | b (oracle) |",
         "|---|---|---|---|---|---|",
     ]
-    for f in fits:
-        ob = oracle_fits.get((f["joint"], f["cells"], f["cube_edge"]))
+    physx_fits = {(f["joint"], f["cells"], f["cube_edge"]): f for f in fits}
+    for key in sorted(set(physx_fits) | set(oracle_fits)):
+        f = physx_fits.get(key)
         md.append(
-            f"| {LABEL[f['joint']]} | {f['cells']} | {f['cube_edge']:g} | {f['loads']} | "
-            f"{f['b']:.3f} | {_fmt(ob)} |"
+            f"| {LABEL[key[0]]} | {key[1]} | {key[2]:g} | {f['loads'] if f else '–'} | "
+            f"{_fmt(f['b'] if f else None)} | {_fmt(oracle_fits.get(key))} |"
         )
     for joint, tab in (("SJ", paper.TABLE3), ("CJ", paper.TABLE5)):
         pf = np.array([tab[m][0] for m in paper.CUBE_MASSES])
