@@ -18,7 +18,7 @@ import warnings
 
 import numpy as np
 
-from springmesh.errors import check_choice
+from springmesh.errors import ParameterError, check_choice, check_positive
 from springmesh.scene import Box, Scene, Sphere
 
 warnings.filterwarnings("ignore", message="Failed to find system libvulkan")
@@ -51,6 +51,9 @@ PROFILES = {
     # More accurate: TGS, more iterations, no sleeping, no angular speed cap.
     "accurate": EngineProfile("accurate", True, 32, 4, 0.01, 0.0, 2.0, 10.0, 100.0),
 }
+
+
+_ZERO3 = np.zeros(3)
 
 
 def _sphere_inertia(m: float, r: float) -> list[float]:
@@ -224,10 +227,29 @@ class PhysxSimulation:
         return self._steps * self.scene.dt
 
     def step(self, n: int = 1) -> None:
+        forces = getattr(self, "_node_forces", None)
         for _ in range(int(n)):
+            if forces is not None:
+                # PhysX clears applied forces after each step: apply them again every step.
+                for i in forces[0]:
+                    self.nodes[i].add_force_torque(forces[1][i], _ZERO3)
             self.system.step()
         self._steps += int(n)
         self._state_cache = None
+
+    def set_node_forces(self, forces: np.ndarray | None) -> None:
+        """External forces (N, 3) [N] on the nodes, applied at every step until changed;
+        None removes them."""
+        if forces is None:
+            self._node_forces = None
+            return
+        f = np.asarray(forces, dtype=float)
+        if f.shape != (len(self.nodes), 3) or not np.isfinite(f).all():
+            raise ParameterError("forces", f"array of shape {f.shape}", "must be finite (N, 3)")
+        on = np.flatnonzero(np.abs(f).sum(axis=1) > 0)
+        for i in on:
+            self.nodes[i].wake_up()
+        self._node_forces = (on, f)
 
     def _state(self) -> np.ndarray:
         cache = getattr(self, "_state_cache", None)
@@ -265,3 +287,146 @@ class PhysxSimulation:
                     imp = sum((pt.impulse for pt in contact.points), np.zeros(3))
                     out[i] += sign * np.asarray(imp) / self.scene.dt
         return out
+
+    # -- run-time changes (viewer, gripper): added after build, never part of the Scene -----
+    def add_kinematic_box(
+        self,
+        half_size: np.ndarray | tuple[float, float, float],
+        position: np.ndarray | tuple[float, float, float],
+        quaternion: np.ndarray | tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
+        friction: float = 1.0,
+        name: str = "pad",
+    ) -> int:
+        """A kinematic box (a gripper pad) that touches nodes and objects; returns its index."""
+        h = np.asarray(half_size, dtype=float)
+        if h.shape != (3,) or not (np.isfinite(h).all() and (h > 0).all()):
+            raise ParameterError("half_size", half_size, "must be three finite numbers > 0")
+        check_positive("friction", friction, allow_zero=True)
+        shape = px.PhysxCollisionShapeBox(h.tolist(), px.PhysxMaterial(friction, friction, 0.0))
+        self._configure_shape(shape, OTHER_GROUPS)  # "other" groups: it meets the nodes
+        body = px.PhysxRigidDynamicComponent()
+        body.attach(shape)
+        body.mass = 1.0  # irrelevant for a kinematic body, but PhysX wants one
+        self._configure_body(body)
+        body.kinematic = True
+        entity = sapien.Entity()
+        entity.name = name
+        entity.add_component(body)
+        entity.set_pose(sapien.Pose(np.asarray(position, float), np.asarray(quaternion, float)))
+        self._scene.add_entity(entity)
+        kin = self.__dict__.setdefault("kinematics", [])
+        kin.append(body)
+        self._rows = self._pack_rows()  # a new body may shift pack()'s internal order
+        self._state_cache = None
+        return len(kin) - 1
+
+    def set_kinematic_target(
+        self,
+        index: int,
+        position: np.ndarray | tuple[float, float, float],
+        quaternion: np.ndarray | tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
+    ) -> None:
+        """Where kinematic box ``index`` will be after the next step (PhysX moves it there
+        with the implied velocity, so contacts see a moving pad, not a teleport)."""
+        body = self.kinematics[index]
+        body.kinematic_target = sapien.Pose(np.asarray(position, float), np.asarray(quaternion))
+
+    def kinematic_poses(self) -> np.ndarray:
+        """(P, 7) poses of the kinematic boxes: position then quaternion (w, x, y, z)."""
+        out = np.zeros((len(getattr(self, "kinematics", ())), 7))
+        for i, body in enumerate(getattr(self, "kinematics", ())):
+            pose = body.entity.pose
+            out[i, :3], out[i, 3:] = pose.p, pose.q
+        return out
+
+    def kinematic_contact_forces(self) -> tuple[np.ndarray, list[set[int]]]:
+        """(P, 3) contact force on each kinematic box over the last step [N], and for each box
+        the set of node indices it touched (contacts with a zero impulse are skipped)."""
+        kin = getattr(self, "kinematics", [])
+        forces = np.zeros((len(kin), 3))
+        touched: list[set[int]] = [set() for _ in kin]
+        if not kin:
+            return forces, touched
+        index = {id(b): i for i, b in enumerate(kin)}
+        node_index = self._node_index()
+        for contact in self.system.get_contacts():
+            b0, b1 = contact.bodies
+            if id(b0) not in index and id(b1) not in index:
+                continue  # most contacts are nodes on the ground: skip them cheaply
+            imp = sum((pt.impulse for pt in contact.points), np.zeros(3))
+            if not np.any(imp):
+                continue
+            for body, other, sign in ((b0, b1, 1.0), (b1, b0, -1.0)):
+                i = index.get(id(body))
+                if i is not None:
+                    forces[i] += sign * np.asarray(imp) / self.scene.dt
+                    n = node_index.get(id(other))
+                    if n is not None:
+                        touched[i].add(n)
+        return forces, touched
+
+    def _node_index(self) -> dict[int, int]:
+        cache = self.__dict__.get("_node_index_cache")
+        if cache is None:
+            cache = {id(b): i for i, b in enumerate(self.nodes)}
+            self._node_index_cache = cache
+        return cache
+
+    def add_object(
+        self, obj: Box | Sphere, position: tuple[float, float, float] | None = None
+    ) -> int:
+        """Drop a new rigid object into the running scene (at ``position``, or centred just
+        above the mesh's current top); the scene is replaced by one that lists it."""
+        if not isinstance(obj, (Box, Sphere)):
+            raise ParameterError("object", obj, "must be a Box or a Sphere")
+        if position is None:
+            p = self.node_positions()
+            r = self.scene.material.radius(self.scene.topology)
+            centre = (p.max(axis=0) + p.min(axis=0)) / 2
+            z = p[:, 2].max() + r + obj.half_height + self.scene.drop_gap
+            if len(self.objects):
+                z = max(z, self.object_poses()[:, 2].max() + 2 * obj.half_height + 0.05)
+            position = (float(centre[0]), float(centre[1]), float(z))
+        obj = dataclasses.replace(obj, position=tuple(map(float, position)))
+        self.scene = dataclasses.replace(self.scene, objects=(*self.scene.objects, obj))
+        self.objects.append(self._add_object(len(self.scene.objects) - 1))
+        self._rows = self._pack_rows()
+        self._state_cache = None
+        return len(self.objects) - 1
+
+    def set_node_pinned(self, index: int, pinned: bool) -> None:
+        """Pin (kinematic, held where it is) or release a node at run time."""
+        check_node_index(index, len(self.nodes))
+        body = self.nodes[index]
+        if not pinned and self.scene.fixed[index]:
+            raise ParameterError("node", index, "is fixed by the material and cannot be released")
+        if body.kinematic == bool(pinned):
+            return
+        if pinned:
+            body.kinematic = True
+        else:
+            body.kinematic = False
+            body.wake_up()
+        self._state_cache = None
+
+    def node_pinned(self) -> np.ndarray:
+        """(N,) bool: nodes that are kinematic now (material-fixed or pinned at run time)."""
+        return np.fromiter((b.kinematic for b in self.nodes), bool, len(self.nodes))
+
+    def move_pinned_node(
+        self, index: int, position: np.ndarray | tuple[float, float, float]
+    ) -> None:
+        """Drag a pinned node: it reaches ``position`` over the next step."""
+        check_node_index(index, len(self.nodes))
+        if not self.nodes[index].kinematic:
+            raise ParameterError("node", index, "must be pinned before it can be dragged")
+        p = np.asarray(position, dtype=float)
+        if p.shape != (3,) or not np.isfinite(p).all():
+            raise ParameterError("position", position, "must be three finite numbers")
+        self.nodes[index].kinematic_target = sapien.Pose(p)
+
+
+def check_node_index(index: int, n: int) -> int:
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
+        raise ParameterError("node", index, f"must be a node index in 0..{n - 1}")
+    return int(index)

@@ -1,0 +1,158 @@
+"""The parallel-jaw gripper: presets, kinematics, and the scripted grasp of a cloth corner held
+by contact and friction only (PhysX)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from springmesh.cli import main
+from springmesh.engines.physx import PhysxSimulation
+from springmesh.errors import ParameterError
+from springmesh.gripper import (
+    PRESETS,
+    GraspRun,
+    Gripper,
+    cloth_scene,
+    corner_node,
+    grasp_sequence,
+    hand_pose,
+    preset,
+    quat_about,
+)
+
+
+def test_presets_match_the_originals_data_sheets():
+    got = {n: (s.stroke_min, s.stroke_max, s.speed_min, s.speed_max) for n, s in PRESETS.items()}
+    assert got == {
+        "robotiq-2f85": (0.0, 0.085, 0.020, 0.150),
+        "onrobot-rg2": (0.0, 0.100, 0.055, 0.180),
+        "abb-smart": (0.0, 0.050, 0.005, 0.025),
+    }
+    with pytest.raises(ParameterError, match="gripper"):
+        preset("franka")
+
+
+@pytest.mark.parametrize(
+    ("field", "value"), [("opening", 0.09), ("opening", -0.01), ("speed", 0.2), ("speed", 0.01)]
+)
+def test_commands_outside_the_spec_are_refused(field, value):
+    g = Gripper(preset("robotiq-2f85"))
+    with pytest.raises(ParameterError, match=rf"invalid {field}=.*robotiq-2f85"):
+        g.command(value) if field == "opening" else g.command(0.05, speed=value)
+
+
+def test_fingers_move_at_the_commanded_speed_and_pads_follow_the_hand():
+    spec = preset("abb-smart")
+    yaw = math.radians(30)
+    g = Gripper(spec, position=(1.0, 2.0, 0.5), quaternion=quat_about([0, 0, 1], yaw))
+    g.command(0.01, speed=0.02)
+    for _ in range(50):  # 0.5 s at 20 mm/s: 10 mm of the 40 mm to go
+        g.update(0.01)
+    assert g.opening == pytest.approx(0.04)
+    assert g.moving
+    a, b = g.pad_positions()
+    assert np.linalg.norm(a - b) == pytest.approx(g.opening + spec.pad_size[0])
+    np.testing.assert_allclose((a + b) / 2, [1.0, 2.0, 0.5])
+    np.testing.assert_allclose((a - b) / np.linalg.norm(a - b), [math.cos(yaw), math.sin(yaw), 0])
+    for _ in range(200):
+        g.update(0.01)
+    assert g.opening == pytest.approx(0.01) and not g.moving
+
+
+def test_sequence_phases_and_smooth_hand_path():
+    spec = preset("robotiq-2f85")
+    phases = grasp_sequence(spec, (0.25, 0.25, 0.0), (0.0, 0.0, 0.0), 0.014, lift=0.1)
+    names = [p.name for p in phases]
+    assert names == ["open", "approach", "close", "lift", "rotate", "release", "retreat"]
+    start = phases[0]
+    total = sum(p.duration for p in phases)
+    _, p_grasp, _ = hand_pose(phases, sum(p.duration for p in phases[:3]), start)
+    np.testing.assert_allclose(p_grasp, [0.25, 0.25, 0.0], atol=1e-12)
+    _, p_top, _ = hand_pose(phases, sum(p.duration for p in phases[:5]), start)
+    assert p_top[2] == pytest.approx(0.1)
+    i, _, _ = hand_pose(phases, total + 1, start)
+    assert i == len(phases) - 1
+    with pytest.raises(ParameterError, match="grip_width"):
+        grasp_sequence(spec, (0, 0, 0), (1, 1, 0), 0.09)
+
+
+def _grasp(name: str, friction: float | None = None, lift: float = 0.1):
+    # PhysX averages the two materials' friction: a frictionless grip needs both at 0.
+    scene = cloth_scene() if friction is None else cloth_scene(friction=friction)
+    sim = PhysxSimulation(scene)
+    sim.step(30)  # settle on the ground
+    spec = preset(name)
+    if friction is not None:
+        import dataclasses
+
+        spec = dataclasses.replace(spec, pad_friction=friction)
+    run = GraspRun(sim, spec, lift=lift)
+    heights = []
+    result = run.run(lambda r: heights.append((r.phase_name, sim.node_positions()[r.node, 2])))
+    return result, sim, run, heights
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_grasp_lifts_the_corner_by_friction_and_opening_drops_it(name):
+    result, sim, run, heights = _grasp(name)
+    assert result.node == corner_node(sim.scene)
+    assert result.lift_commanded == pytest.approx(0.1)
+    assert result.lift_achieved >= 0.8 * result.lift_commanded, result
+    assert result.slip < 0.01
+    assert result.peak_contact_force > 0.5  # the pads squeeze the node
+    # Nothing attaches the cloth to the gripper: every joint links two nodes, and the pads
+    # are kinematic bodies of their own.
+    assert all(
+        j.entity.name.startswith("node_") and j.parent.entity.name.startswith("node_")
+        for j in sim.joints
+    )
+    assert len(sim.joints) == len(sim.scene.topology.links)
+    # The pads are where the kinematics put them (to PhysX's float32).
+    np.testing.assert_allclose(
+        sim.kinematic_poses()[run.pads, :3], run.gripper.pad_positions(), atol=1e-5
+    )
+    for i in run.pads:  # a pad's entity carries its body and nothing else
+        assert [type(c).__name__ for c in sim.kinematics[i].entity.components] == [
+            "PhysxRigidDynamicComponent"
+        ]
+    # Lifted while held; back on the ground once the gripper has opened.
+    lifted = max(z for phase, z in heights if phase == "rotate")
+    assert lifted > 0.08
+    assert result.released and abs(result.drop_height) < 0.01
+    after = [z for phase, z in heights if phase == "retreat"]
+    assert max(after) < 0.02
+
+
+def test_without_pad_friction_the_corner_slips_out():
+    result, *_ = _grasp("robotiq-2f85", friction=0.0)
+    assert result.lift_achieved < 0.2 * result.lift_commanded
+
+
+def test_grasp_command_writes_video_and_json(tmp_path, capsys):
+    video, out = tmp_path / "grasp.mp4", tmp_path / "summary.json"
+    args = ["grasp", "--gripper", "onrobot-rg2", "--video", str(video), "--out", str(out)]
+    code = main([*args, "--fps", "10", "--width", "320", "--height", "240", "--json"])
+    stdout, err = capsys.readouterr()
+    assert code == 0, err
+    d = json.loads(stdout)
+    assert d["gripper"] == "onrobot-rg2"
+    for key in ("lift_commanded", "lift_achieved", "slip", "peak_contact_force"):
+        assert isinstance(d[key], float)
+    assert d["lift_achieved"] >= 0.8 * d["lift_commanded"]
+    assert json.loads(out.read_text())["lift_achieved"] == d["lift_achieved"]
+    import imageio.v3 as iio
+
+    frames = iio.imread(video, index=None)
+    assert frames.shape[1:] == (240, 320, 3)
+    assert len(frames) >= 10 * d["sim_time"] * 0.9
+    assert frames.std() > 10  # not a blank video
+
+
+def test_grasp_command_rejects_bad_input(capsys):
+    assert main(["grasp", "--gripper", "franka"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "gripper" in err and "robotiq-2f85" in err
+    assert main(["grasp", "--video", "out.avi"]) == 2
+    assert "video" in capsys.readouterr().err

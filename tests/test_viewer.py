@@ -1,0 +1,261 @@
+"""The live viewer: offscreen frames without a display, the panel's actions, the command, and a
+real browser (Debian's chromium through Playwright) loading the page."""
+
+import io
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import springmesh as sm
+from springmesh.cli import main
+from springmesh.errors import ParameterError
+from springmesh.viewer.app import ViewerApp, ViewerConfig
+from springmesh.viewer.render import FrameData, Renderer, video, write_png
+
+SMALL = ViewerConfig(cells=(6, 6), size=(6.0, 6.0), cube_mass=1.0, cube_edge=2.0)
+
+
+def _image(path: Path) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB"))
+
+
+def _not_blank(img: np.ndarray) -> bool:
+    colours = len(np.unique(img.reshape(-1, 3), axis=0))
+    return float(img.astype(float).std()) > 5 and colours > 50
+
+
+def test_frames_render_to_png_and_mp4_without_a_display(tmp_path, monkeypatch):
+    for var in ("DISPLAY", "WAYLAND_DISPLAY"):
+        monkeypatch.delenv(var, raising=False)
+    top = sm.grid((8, 8), size=(1.0, 1.0))
+    r = Renderer(320, 240)
+    r.fit(top.positions + [[0, 0, -0.3]])
+    frames = []
+    for i in range(6):
+        p = top.positions.copy()
+        p[:, 2] = -0.05 * i * np.exp(-(p[:, 0] ** 2 + p[:, 1] ** 2) / 0.1)
+        frames.append(r.render(FrameData(p, top.triangles, links=top.links, ground=-0.4)))
+    assert frames[0].shape == (240, 320, 3) and frames[0].dtype == np.uint8
+    assert _not_blank(frames[-1])
+    assert np.abs(frames[-1].astype(int) - frames[0]).max() > 50  # the sag shows
+    png = write_png(tmp_path / "f.png", frames[-1])
+    np.testing.assert_array_equal(_image(png), frames[-1])
+    with video(tmp_path / "v.mp4", fps=10) as w:
+        for f in frames:
+            w.add(f)
+    import imageio.v3 as iio
+
+    back = iio.imread(tmp_path / "v.mp4", index=None)
+    assert back.shape == (6, 240, 320, 3)
+    assert np.abs(back[-1].astype(float) - frames[-1]).mean() < 8  # lossy, but the same picture
+    # A failed recording leaves no file behind; bad names are refused.
+    with pytest.raises(RuntimeError), video(tmp_path / "broken.mp4") as w:
+        w.add(frames[0])
+        raise RuntimeError("killed")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.png", "v.mp4"]
+    with pytest.raises(ParameterError, match="video"):
+        video(tmp_path / "v.avi").__enter__()
+    with pytest.raises(ParameterError, match="screenshot"):
+        write_png(tmp_path / "f.jpg", frames[0])
+
+
+@pytest.fixture
+def app(tmp_path):
+    a = ViewerApp(SMALL, port=0, out_dir=tmp_path)
+    yield a
+    a.stop()
+
+
+def test_panel_actions_refuse_bad_values_and_the_loop_goes_on(app, tmp_path):
+    app.advance(20)
+    sim = app.sim
+    assert sim.time == pytest.approx(0.2)
+    # A bad value typed into the panel: refused with a message, the old simulation runs on.
+    app.g_k.value = -1.0
+    app.request("rebuild", app._rebuild_from_panel)
+    app.tick()
+    assert "rebuild refused" in app.messages[-1] and "k=-1.0" in app.messages[-1]
+    assert app.g_message.content == app.messages[-1]
+    assert app.sim is sim
+    app.g_cells.value = (4.5, 4.0)
+    app.g_k.value = 20.0
+    app.request("rebuild", app._rebuild_from_panel)
+    app.tick()
+    assert "cells" in app.messages[-1] and app.sim is sim
+    app.g_size.value = "a b"
+    app.g_cells.value = (4.0, 4.0)
+    app.request("rebuild", app._rebuild_from_panel)
+    app.tick()
+    assert "invalid size='a b'" in app.messages[-1]
+    app.request("drop", lambda: app.drop_cube(-2.0, 1.0))
+    app.tick()
+    assert "drop refused" in app.messages[-1] and "mass" in app.messages[-1]
+    app.request("boom", lambda: 1 / 0)  # anything else: reported, never fatal
+    app.tick()
+    assert "ZeroDivisionError" in app.messages[-1]
+    t = sim.time  # tick() also steps as real time asks
+    app.advance(5)
+    assert sim.time == pytest.approx(t + 0.05)
+    # Good values rebuild.
+    app.g_size.value = "4 4"
+    app.g_kind.value = "beehive"
+    app.g_joint.value = "spring"
+    app.g_gravity.value = True
+    app.request("rebuild", app._rebuild_from_panel)
+    app.tick()
+    assert app.sim is not sim and app.sim.time < 0.1
+    m = app.sim.scene.material
+    assert (m.k, m.joint, m.node_gravity) == (20.0, "spring", True)
+    assert app.sim.scene.topology.kind == "beehive"
+
+
+def test_drop_pick_pin_drag_chart_screenshot_and_record(app, tmp_path):
+    sim = app.sim
+    assert len(sim.objects) == 1  # the configured cube
+    app.drop_cube(0.5, 1.0)
+    assert len(sim.objects) == 2 and sim.object_poses()[1, 2] > sim.object_poses()[0, 2]
+    app.advance(60)
+    t, d, f = app.chart.arrays()
+    assert len(t) >= 10 and d[-1] > 0 and f.max() > 0  # the cubes landed and pressed
+    # Pick the centre node with a ray from above, drag it up, let it go.
+    top = sim.scene.topology
+    centre = int(np.argmin(np.linalg.norm(top.positions[:, :2], axis=1)))
+    p = sim.node_positions()[centre]
+    assert app.pick(p + [0.1, 0.0, 10.0], np.array([-0.01, 0.0, -1.0])) == centre
+    app.set_dragging(True)
+    assert sim.node_pinned()[centre]
+    app.drag_to(p + [0.0, 0.0, 3.0])
+    app.advance(1)
+    np.testing.assert_allclose(sim.node_positions()[centre], p + [0, 0, 3.0], atol=1e-5)
+    app.set_dragging(False)
+    assert not sim.node_pinned()[centre]
+    app.pin(float(centre), True)
+    assert sim.node_pinned()[centre]
+    with pytest.raises(ParameterError, match="node"):
+        app.pin(0.0, False)  # a perimeter node is fixed by the material
+    # Screenshot and recording, offscreen.
+    shot = app.screenshot("shot.png")
+    assert shot == tmp_path / "shot.png" and _not_blank(_image(shot))
+    app.g_rec_path.value = "rec.mp4"
+    app.set_recording(True)
+    app.advance(20)  # 0.2 s at 25 frames/s
+    app.set_recording(False)
+    import imageio.v3 as iio
+
+    assert len(iio.imread(tmp_path / "rec.mp4", index=None)) >= 5
+
+
+def test_viewer_runs_the_grasp(app):
+    app.start_grasp("abb-smart", 0.08)
+    assert app.grasp is not None and len(app.h_pads) == 3
+    while not app.grasp.done:
+        app.advance(50)
+    r = app.grasp_result
+    assert r is not None and r["gripper"] == "abb-smart"
+    assert r["lift_achieved"] >= 0.8 * r["lift_commanded"] and r["released"]
+    assert "grasp done" in app.messages[-1]
+    with pytest.raises(ParameterError, match="gripper"):
+        app.start_grasp("franka", 0.1)
+
+
+def test_view_command_serves_then_stops(tmp_path, capsys):
+    png = tmp_path / "view.png"
+    code = main(["view", "grid", "--cells", "6", "6", "--size", "6", "6", "--port", "0"]
+                + ["--steps", "30", "--screenshot", str(png)])  # fmt: skip
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "springmesh viewer: http://127.0.0.1:" in out and "real-time factor" in out
+    assert _not_blank(_image(png))
+    assert main(["view", "--k", "-1", "--port", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "k=-1.0" in err
+
+
+def _chromium() -> str | None:
+    for name in ("/usr/bin/chromium", shutil.which("chromium"), shutil.which("chromium-browser")):
+        if name and os.access(name, os.X_OK):
+            return name
+    return None
+
+
+CHROMIUM_ARGS = [
+    "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    "--use-angle=swiftshader", "--enable-unsafe-swiftshader",  # WebGL on the CPU
+]  # fmt: skip
+
+# Playwright's locators wait on the page's actionability checks, which lag far behind on
+# software WebGL; reading the DOM and driving the real mouse and keyboard does not.
+_FIND = """([tag, text]) => {
+    const el = [...document.querySelectorAll(tag)].find(e => e.textContent.trim() === text);
+    if (!el) return null;
+    const target = tag === 'label' ? document.getElementById(el.htmlFor) : el;
+    target.scrollIntoView({block: 'center'});
+    const r = target.getBoundingClientRect();
+    return [r.x + r.width / 2, r.y + r.height / 2];
+}"""
+
+
+def _wait(cond, timeout: float = 20.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.skipif(_chromium() is None, reason="no chromium binary (scripts/setup_browser.sh)")
+def test_browser_loads_panel_changes_a_parameter_rebuilds_and_screenshots(tmp_path):
+    playwright = pytest.importorskip("playwright.sync_api")
+    from PIL import Image
+
+    app = ViewerApp(SMALL, port=0, out_dir=tmp_path, lite=True)
+    app.start()
+    try:
+        with playwright.sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=_chromium(), args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport={"width": 1000, "height": 700})
+            page.goto(app.url)
+            page.wait_for_selector("canvas", timeout=30_000)  # viser's 3D view
+            page.wait_for_function("document.body.innerText.includes('Rebuild')", timeout=30_000)
+
+            def click(tag: str, text: str) -> None:
+                xy = page.evaluate(_FIND, [tag, text])
+                assert xy is not None, f"no {tag} {text!r} in the panel"
+                page.mouse.click(*xy)
+
+            def set_number(label: str, value: str) -> None:
+                click("label", label)
+                page.keyboard.press("Control+A")
+                page.keyboard.type(value)
+                page.keyboard.press("Tab")
+
+            sim = app.sim
+            set_number("k [N/m]", "-3")
+            assert _wait(lambda: app.g_k.value == -3.0)
+            click("button", "Rebuild")
+            assert _wait(lambda: any("refused" in m for m in app.messages))
+            page.wait_for_function("document.body.innerText.includes('rebuild refused')")
+            assert app.sim is sim  # the loop lives on with the old simulation
+
+            set_number("k [N/m]", "25")
+            assert _wait(lambda: app.g_k.value == 25.0)
+            click("button", "Rebuild")
+            assert _wait(lambda: app.sim is not sim and app.sim.scene.material.k == 25.0)
+            assert _wait(lambda: app.sim.time > 0.2)  # running live
+            page.wait_for_timeout(1000)
+            shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"))
+            Image.fromarray(shot).save(os.environ.get("SPRINGMESH_BROWSER_PNG", tmp_path / "b.png"))
+            browser.close()
+    finally:
+        app.stop()
+    assert shot.shape == (700, 1000, 3)
+    view = shot[:, :600]  # the 3D canvas, left of the panel
+    assert _not_blank(view), "the WebGL canvas rendered nothing"
