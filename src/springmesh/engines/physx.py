@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import warnings
 
 import numpy as np
@@ -80,6 +81,9 @@ class PhysxSimulation:
         self.system.timestep = scene.dt
         self._scene = sapien.Scene([self.system])  # keep: its __del__ clears every entity
         self._steps = 0
+        self._state_cache: np.ndarray | None = None  # pack() of the current step
+        self._node_forces: tuple[np.ndarray, np.ndarray] | None = None  # (indices, forces)
+        self.kinematics: list[px.PhysxRigidDynamicComponent] = []  # run-time pads
 
         fixed = scene.fixed
         radius = mat.radius(top)
@@ -227,7 +231,7 @@ class PhysxSimulation:
         return self._steps * self.scene.dt
 
     def step(self, n: int = 1) -> None:
-        forces = getattr(self, "_node_forces", None)
+        forces = self._node_forces
         for _ in range(int(n)):
             if forces is not None:
                 # PhysX clears applied forces after each step: apply them again every step.
@@ -252,7 +256,7 @@ class PhysxSimulation:
         self._node_forces = (on, f)
 
     def _state(self) -> np.ndarray:
-        cache = getattr(self, "_state_cache", None)
+        cache = self._state_cache
         if cache is None:
             raw = np.frombuffer(self.system.pack(), np.float32).reshape(-1, 13)
             cache = raw[self._rows].astype(np.float64)
@@ -314,7 +318,7 @@ class PhysxSimulation:
         entity.add_component(body)
         entity.set_pose(sapien.Pose(np.asarray(position, float), np.asarray(quaternion, float)))
         self._scene.add_entity(entity)
-        kin = self.__dict__.setdefault("kinematics", [])
+        kin = self.kinematics
         kin.append(body)
         self._rows = self._pack_rows()  # a new body may shift pack()'s internal order
         self._state_cache = None
@@ -333,8 +337,8 @@ class PhysxSimulation:
 
     def kinematic_poses(self) -> np.ndarray:
         """(P, 7) poses of the kinematic boxes: position then quaternion (w, x, y, z)."""
-        out = np.zeros((len(getattr(self, "kinematics", ())), 7))
-        for i, body in enumerate(getattr(self, "kinematics", ())):
+        out = np.zeros((len(self.kinematics), 7))
+        for i, body in enumerate(self.kinematics):
             pose = body.entity.pose
             out[i, :3], out[i, 3:] = pose.p, pose.q
         return out
@@ -342,13 +346,13 @@ class PhysxSimulation:
     def kinematic_contact_forces(self) -> tuple[np.ndarray, list[set[int]]]:
         """(P, 3) contact force on each kinematic box over the last step [N], and for each box
         the set of node indices it touched (contacts with a zero impulse are skipped)."""
-        kin = getattr(self, "kinematics", [])
+        kin = self.kinematics
         forces = np.zeros((len(kin), 3))
         touched: list[set[int]] = [set() for _ in kin]
         if not kin:
             return forces, touched
         index = {id(b): i for i, b in enumerate(kin)}
-        node_index = self._node_index()
+        node_index = self._node_index
         for contact in self.system.get_contacts():
             b0, b1 = contact.bodies
             if id(b0) not in index and id(b1) not in index:
@@ -365,12 +369,10 @@ class PhysxSimulation:
                         touched[i].add(n)
         return forces, touched
 
+    @functools.cached_property
     def _node_index(self) -> dict[int, int]:
-        cache = self.__dict__.get("_node_index_cache")
-        if cache is None:
-            cache = {id(b): i for i, b in enumerate(self.nodes)}
-            self._node_index_cache = cache
-        return cache
+        """Node index of each node body (SAPIEN hands back the same wrapper objects)."""
+        return {id(b): i for i, b in enumerate(self.nodes)}
 
     def add_object(
         self, obj: Box | Sphere, position: tuple[float, float, float] | None = None
