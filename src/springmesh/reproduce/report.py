@@ -218,6 +218,18 @@ def plots(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: Path) -> li
         pts = [(m, k) for m, k in zip(paper.CUBE_MASSES, ks, strict=True) if k is not None]
         if pts:
             ax.plot(*zip(*pts, strict=True), "o-", color=f"C{i}", label=f"ours: {LABEL[joint]}")
+        if joint != "cj":
+            ko = [
+                mean_or_none(
+                    r.get("oracle_k_eq")
+                    for (j, c, m, _), r in idx.items()
+                    if j == joint and m == mass and c >= 10
+                )
+                for mass in paper.CUBE_MASSES
+            ]
+            pts = [(m, k) for m, k in zip(paper.CUBE_MASSES, ko, strict=True) if k is not None]
+            if pts:
+                ax.plot(*zip(*pts, strict=True), ":", color=f"C{i}", label="  its oracle")
     ax.plot(
         paper.CUBE_MASSES,
         [paper.TABLE3[m][2] for m in paper.CUBE_MASSES],
@@ -234,6 +246,7 @@ def plots(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: Path) -> li
     )
     ax.set_xlabel("cube mass [kg]")
     ax.set_ylabel("mean K_eq [N/m]")
+    ax.set_yscale("log")
     _finish(fig, ax, out, "k_eq_vs_load.png", made)
 
     fig, ax = plt.subplots(figsize=(6, 4))
