@@ -61,6 +61,19 @@ def _resolution_table(idx, joint: str, key: str, paper_table: dict, digits: int)
     return "\n".join(lines)
 
 
+def _at_load(idx, joint: str, mass: float) -> list[dict[str, Any]]:
+    """The cases of one set-up and cube mass that Tables 3 and 5 average (>= 10 cells)."""
+    return [r for (j, c, m, _), r in idx.items() if j == joint and m == mass and c >= 10]
+
+
+def _load_means(idx, joint: str, key: str) -> list[tuple[float, float]]:
+    """(mass, mean of ``key``) for each cube mass that has a value."""
+    means = [
+        (m, mean_or_none(r.get(key) for r in _at_load(idx, joint, m))) for m in paper.CUBE_MASSES
+    ]
+    return [(m, v) for m, v in means if v is not None]
+
+
 def _load_table(idx, joint: str, paper_table: dict) -> str:
     with_oracle = joint in ("sj-unity", "sj-axial")
     head = "| load [kg] | F [N] | D_mean ours / paper | K_mean ours / paper | ΔK ours / paper |"
@@ -70,7 +83,7 @@ def _load_table(idx, joint: str, paper_table: dict) -> str:
     base = base_o = None
     used = 0
     for m in paper.CUBE_MASSES:
-        sel = [r for (j, c, mm, _), r in idx.items() if j == joint and mm == m and c >= 10]
+        sel = _at_load(idx, joint, m)
         used += sum(1 for r in sel if r.get("d_mean") is not None)
         d = mean_or_none(r.get("d_mean") for r in sel)
         k = mean_or_none(r.get("k_eq") for r in sel)
@@ -207,29 +220,12 @@ def plots(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: Path) -> li
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for i, joint in enumerate(JOINTS):
-        ks = [
-            mean_or_none(
-                r.get("k_eq")
-                for (j, c, m, _), r in idx.items()
-                if j == joint and m == mass and c >= 10
-            )
-            for mass in paper.CUBE_MASSES
-        ]
-        pts = [(m, k) for m, k in zip(paper.CUBE_MASSES, ks, strict=True) if k is not None]
+        pts = _load_means(idx, joint, "k_eq")
         if pts:
             ax.plot(*zip(*pts, strict=True), "o-", color=f"C{i}", label=f"ours: {LABEL[joint]}")
-        if joint != "cj":
-            ko = [
-                mean_or_none(
-                    r.get("oracle_k_eq")
-                    for (j, c, m, _), r in idx.items()
-                    if j == joint and m == mass and c >= 10
-                )
-                for mass in paper.CUBE_MASSES
-            ]
-            pts = [(m, k) for m, k in zip(paper.CUBE_MASSES, ko, strict=True) if k is not None]
-            if pts:
-                ax.plot(*zip(*pts, strict=True), ":", color=f"C{i}", label="  its oracle")
+        pts = _load_means(idx, joint, "oracle_k_eq") if joint != "cj" else []
+        if pts:
+            ax.plot(*zip(*pts, strict=True), ":", color=f"C{i}", label="  its oracle")
     ax.plot(
         paper.CUBE_MASSES,
         [paper.TABLE3[m][2] for m in paper.CUBE_MASSES],
