@@ -148,17 +148,16 @@ def solve(
         if cube is not None:
             centre = np.array([centre0[0], centre0[1], zc])
             pen, gp, gz = _box_contact(p, centre, half, r)
-            on = (pen > 0) & ~fixed
-            on_fixed = (pen > 0) & fixed
-            energy += cube_weight * zc + 0.5 * kappa * float((pen[on | on_fixed] ** 2).sum())
-            grad[-1] += cube_weight + kappa * float((pen[on | on_fixed] * gz[on | on_fixed]).sum())
-            idx = np.flatnonzero(on)
+            touching = pen > 0  # fixed nodes too: they push on the cube, but do not move
+            energy += cube_weight * zc + 0.5 * kappa * float((pen[touching] ** 2).sum())
+            grad[-1] += cube_weight + kappa * float((pen[touching] * gz[touching]).sum())
+            idx = np.flatnonzero(touching & ~fixed)
             s = slot[idx]
             for ax in range(3):
                 grad[3 * s + ax] += kappa * pen[idx] * gp[idx, ax]
             if want_hess:
                 # Gauss-Newton: kappa * J^T J of the penetration, PSD by construction.
-                jz = gz[on | on_fixed]
+                jz = gz[touching]
                 rows.append(np.array([nv - 1]))
                 cols.append(np.array([nv - 1]))
                 vals.append(np.array([kappa * float((jz**2).sum())]))
