@@ -92,3 +92,48 @@ def test_help_and_console_script():
         text=True,
     )
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_engines_lists_each_engine_with_its_capabilities(capsys):
+    from springmesh.engines import ENGINES
+
+    code, out, _ = run(capsys, "engines", "--json")
+    rows = json.loads(out)
+    assert code == 0 and [r["engine"] for r in rows] == list(ENGINES)
+    physx = rows[0]
+    assert physx["options"] == {"profile": "unity"} and physx["version"]
+    assert set(physx["capabilities"]) == {"runtime-edits", "kinematic-bodies"}
+
+
+def test_simulate_names_its_engine_and_options(capsys):
+    code, out, _ = run(
+        capsys, "simulate", "grid", "--cells", "3", "3", "--joint", "configurable",
+        "--cube-mass", "0.5", "--profile", "accurate", "--max-time", "2", "--json",
+    )  # fmt: skip
+    d = json.loads(out)
+    assert code == 0
+    assert d["engine"] == "physx" and d["engine_options"] == {"profile": "accurate"}
+    assert d["contact_force"] > 0 and d["d_mean"] > 0
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--engine", "bullet"], "engine"),
+        (["--engine-option", "iterations=3"], "iterations"),
+        (["--profile", "fast"], "profile"),
+        (["--engine-option", "novalue"], "--engine-option"),
+        (["--material", "joint=rope"], "joint"),
+    ],
+)
+def test_simulate_refuses_bad_engine_and_material_options(capsys, args, needle):
+    code, _, err = run(capsys, "simulate", "grid", "--cells", "2", "2", *args)
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and needle in lines[0]
+
+
+def test_help_keeps_the_units(capsys):
+    code, out, _ = run(capsys, "simulate", "--help")
+    assert code == 0
+    for unit in ("[m]", "[kg]", "[s]", "[N/m]"):
+        assert unit in out

@@ -1,5 +1,5 @@
 """The parallel-jaw gripper: presets, kinematics, and the scripted grasp of a cloth corner held
-by contact and friction only (PhysX)."""
+by contact and friction only, through the engine protocol (on PhysX, the default engine)."""
 
 import json
 import math
@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from springmesh import engines
 from springmesh.cli import main
-from springmesh.engines.physx import PhysxSimulation
-from springmesh.errors import ParameterError
+from springmesh.errors import ParameterError, UnsupportedSceneError
 from springmesh.gripper import (
+    GRIPPERS,
     PRESETS,
     GraspRun,
     Gripper,
@@ -19,8 +20,10 @@ from springmesh.gripper import (
     grasp_sequence,
     hand_pose,
     preset,
-    quat_about,
+    start_grasp,
 )
+from springmesh.rotations import quat_about
+from tests.helpers import PlainSimulation
 
 
 def test_presets_match_the_originals_data_sheets():
@@ -30,6 +33,7 @@ def test_presets_match_the_originals_data_sheets():
         "onrobot-rg2": (0.0, 0.100, 0.055, 0.180),
         "abb-smart": (0.0, 0.050, 0.005, 0.025),
     }
+    assert tuple(PRESETS) == GRIPPERS
     with pytest.raises(ParameterError, match="gripper"):
         preset("franka")
 
@@ -78,51 +82,79 @@ def test_sequence_phases_and_smooth_hand_path():
         grasp_sequence(spec, (0, 0, 0), (1, 1, 0), 0.09)
 
 
+class Held:
+    """What the grasp looked like at each step, through the protocol only."""
+
+    def __init__(self) -> None:
+        self.heights: list[tuple[str, float]] = []  # (phase, grasped node's height)
+        self.pinned = False  # was any node ever pinned
+        self.touching: list[bool] = []  # rotate steps: both pads touch the grasped node
+
+    def __call__(self, run: GraspRun) -> None:
+        s = run.sim.state()
+        self.heights.append((run.phase_name, float(s.node_positions[run.node, 2])))
+        self.pinned |= bool(s.node_pinned.any())
+        if run.phase_name == "rotate":
+            _, touched = run.sim.kinematic_contact_forces()
+            self.touching.append(all(run.node in touched[p] for p in run.pads))
+
+
 def _grasp(name: str, friction: float | None = None, lift: float = 0.1):
     # PhysX averages the two materials' friction: a frictionless grip needs both at 0.
     scene = cloth_scene() if friction is None else cloth_scene(friction=friction)
-    sim = PhysxSimulation(scene)
-    sim.step(30)  # settle on the ground
     spec = preset(name)
     if friction is not None:
         import dataclasses
 
         spec = dataclasses.replace(spec, pad_friction=friction)
-    run = GraspRun(sim, spec, lift=lift)
-    heights = []
-    result = run.run(lambda r: heights.append((r.phase_name, sim.node_positions()[r.node, 2])))
-    return result, sim, run, heights
+    run = start_grasp(spec, lift, scene=scene)  # engines.build, settled on the ground
+    held = Held()
+    result = run.run(held)
+    return result, run, held
 
 
 @pytest.mark.parametrize("name", list(PRESETS))
 def test_grasp_lifts_the_corner_by_friction_and_opening_drops_it(name):
-    result, sim, run, heights = _grasp(name)
+    result, run, held = _grasp(name)
+    sim = run.sim
+    top = sim.scene.topology
     assert result.node == corner_node(sim.scene)
+    np.testing.assert_allclose(top.positions[result.node], [0.25, 0.25, 0.0])  # the +x+y corner
     assert result.lift_commanded == pytest.approx(0.1)
     assert result.lift_achieved >= 0.8 * result.lift_commanded, result
     assert result.slip < 0.01
     assert result.peak_contact_force > 0.5  # the pads squeeze the node
-    # Nothing attaches the cloth to the gripper: every joint links two nodes, and the pads
-    # are kinematic bodies of their own.
-    assert all(
-        j.entity.name.startswith("node_") and j.parent.entity.name.startswith("node_")
-        for j in sim.joints
-    )
-    assert len(sim.joints) == len(sim.scene.topology.links)
+    # Nothing attaches the cloth to the gripper: no node is ever pinned, the pads are the
+    # only kinematic boxes and no object was added; the corner is held by both pads touching it.
+    assert not held.pinned
+    assert run.pads == [0, 1] and len(sim.kinematic_poses()) == 2 and sim.objects == ()
+    assert held.touching and all(held.touching)
     # The pads are where the kinematics put them (to PhysX's float32).
     np.testing.assert_allclose(
         sim.kinematic_poses()[run.pads, :3], run.gripper.pad_positions(), atol=1e-5
     )
-    for i in run.pads:  # a pad's entity carries its body and nothing else
-        assert [type(c).__name__ for c in sim.kinematics[i].entity.components] == [
-            "PhysxRigidDynamicComponent"
-        ]
+    q = sim.kinematic_poses()[run.pads, 3:]  # the hand's orientation (q and -q are one)
+    np.testing.assert_allclose(np.abs(q @ run.gripper.quaternion), 1.0, atol=1e-5)
     # Lifted while held; back on the ground once the gripper has opened.
-    lifted = max(z for phase, z in heights if phase == "rotate")
+    lifted = max(z for phase, z in held.heights if phase == "rotate")
     assert lifted > 0.08
     assert result.released and abs(result.drop_height) < 0.01
-    after = [z for phase, z in heights if phase == "retreat"]
+    after = [z for phase, z in held.heights if phase == "retreat"]
     assert max(after) < 0.02
+
+
+def test_grasp_needs_an_engine_with_kinematic_bodies(monkeypatch):
+    plain = PlainSimulation(engines.build(cloth_scene()))
+    assert isinstance(plain, engines.Simulation)
+    assert not isinstance(plain, engines.KinematicBodies)
+    with pytest.raises(UnsupportedSceneError, match="kinematic bodies.*'plain'"):
+        GraspRun(plain, preset("abb-smart"))
+    import springmesh.gripper.script as script
+
+    monkeypatch.setattr(script, "build", lambda *a, **k: plain)
+    with pytest.raises(UnsupportedSceneError, match="kinematic bodies"):
+        start_grasp(preset("abb-smart"))
+    assert plain.time == 0.0  # refused before the cloth was stepped
 
 
 def test_without_pad_friction_the_corner_slips_out():
@@ -138,6 +170,7 @@ def test_grasp_command_writes_video_and_json(tmp_path, capsys):
     assert code == 0, err
     d = json.loads(stdout)
     assert d["gripper"] == "onrobot-rg2"
+    assert (d["engine"], d["options"]) == ("physx", {"profile": "unity"})
     for key in ("lift_commanded", "lift_achieved", "slip", "peak_contact_force"):
         assert isinstance(d[key], float)
     assert d["lift_achieved"] >= 0.8 * d["lift_commanded"]
@@ -156,3 +189,8 @@ def test_grasp_command_rejects_bad_input(capsys):
     assert err.count("\n") == 0 and "gripper" in err and "robotiq-2f85" in err
     assert main(["grasp", "--video", "out.avi"]) == 2
     assert "video" in capsys.readouterr().err
+    assert main(["grasp", "--profile", "fast"]) == 2
+    err = capsys.readouterr().err
+    assert "profile" in err and "accurate" in err
+    assert main(["grasp", "--engine", "mujoco"]) == 2
+    assert "engine" in capsys.readouterr().err

@@ -1,28 +1,12 @@
-"""The static-equilibrium oracle against closed forms, and PhysX against the oracle."""
+"""The static-equilibrium oracle against closed forms (engines against it: tests/engines/)."""
 
 import numpy as np
 import pytest
 
 import springmesh as sm
 from springmesh import oracle
-from springmesh.engines import RestCriterion
-from springmesh.experiment import run_scene
 from springmesh.scene import Box, Scene
-from springmesh.topology import LinkKind, Topology
-
-
-def vertical_chain(n: int, spacing: float = 1.0) -> Topology:
-    """n nodes hanging straight down from node 0, one link between neighbours."""
-    pos = np.zeros((n, 3))
-    pos[:, 2] = -spacing * np.arange(n)
-    links = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
-    return Topology(
-        kind="grid", positions=pos, layer=np.zeros(n), grid_index=np.zeros((n, 2)),
-        perimeter=np.arange(n) == 0, links=links,
-        link_kind=np.full(n - 1, LinkKind.STRAIGHT), rest_length=np.full(n - 1, spacing),
-        stiffness_factor=np.ones(n - 1), link_layer=np.zeros(n - 1),
-        triangles=np.zeros((0, 3)), triangle_layer=np.zeros(0), spacing=spacing, cells=(1, n - 1),
-    )  # fmt: skip
+from tests.helpers import vertical_chain
 
 
 @pytest.mark.parametrize("model", ["axial", "unity"])
@@ -75,17 +59,6 @@ def test_penalty_has_converged():
     res = oracle.solve(scene)
     stiffer = oracle.solve(scene, penalty=res.penalty * 100)
     assert stiffer.d_mean == pytest.approx(res.d_mean, rel=1e-4)
-
-
-@pytest.mark.parametrize("cells, edge", [((6, 6), 2.0), ((8, 8), 2.0)])
-def test_physx_axial_matches_the_oracle(cells, edge):
-    top = sm.grid(cells)
-    mat = sm.Material(spring_model="axial", freeze_rotation=True, collider_radius=0.5)
-    scene = Scene(top, mat, (Box(edge=edge, mass=1.0),))
-    expected = oracle.solve(scene).d_mean
-    result, _ = run_scene(scene, profile="unity", criterion=RestCriterion(max_time=30))
-    assert result.settled, result.reason
-    assert result.d_mean == pytest.approx(expected, rel=0.02)
 
 
 def test_oracle_rejects_what_it_cannot_model():

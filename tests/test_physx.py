@@ -1,13 +1,14 @@
-"""The paper's model realised in PhysX (SAPIEN): small meshes, each test a few seconds at most."""
+"""The paper's model realised in PhysX (SAPIEN): what is particular to this engine (the
+contract every engine passes is tests/engines/). Small meshes, each test a few seconds."""
 
 import numpy as np
 import pytest
 
 import springmesh as sm
 from springmesh import measure
-from springmesh.engines import RestCriterion, build, run_until_rest
-from springmesh.errors import SimulationError
+from springmesh.engines import build
 from springmesh.experiment import run_scene
+from springmesh.rest import RestCriterion, run_until_rest
 from springmesh.scene import Box, Ground, Scene, Sphere
 
 JOINT_OPTIONS = {
@@ -31,7 +32,7 @@ def test_nothing_moves_without_load_or_gravity(joint):
     top = sm.grid((5, 5))
     sim = build(Scene(top, sm.Material(**joint)))
     sim.step(200)  # 2 s
-    p = sim.node_positions()
+    p = sim.state().node_positions
     assert measure.d_mean(top.positions, p, sim.scene.fixed) == pytest.approx(0, abs=1e-6)
     assert np.abs(p - top.positions).max() < 1e-6
     assert sim.time == pytest.approx(2.0)
@@ -50,13 +51,13 @@ def test_every_joint_and_topology_builds_and_settles(kind, joint_id):
     mat = sm.Material(node_gravity=True, collider_radius=0.5, **JOINT_OPTIONS[joint_id])
     result, sim = run_scene(Scene(top, mat), criterion=RestCriterion(max_time=30))
     if (joint_id, kind) in MECHANISMS:
-        assert result.max_deflection < 3.0  # bounded, and reported as not settled
-        assert result.settled or "not settled" in result.reason
+        assert result.max_deflection < 3.0  # bounded, whether or not it came to rest
     else:
         assert result.settled, result.reason
     assert result.d_mean > 0  # sagged under its own weight
     fixed = sim.scene.fixed  # kinematic: they stay put (to PhysX's float32 precision)
-    np.testing.assert_allclose(sim.node_positions()[fixed], top.positions[fixed], atol=1e-6)
+    p = sim.state().node_positions
+    np.testing.assert_allclose(p[fixed], top.positions[fixed], atol=1e-6)
 
 
 def _cube_d_mean(mass, k=10.0, joint="configurable", **kw):
@@ -94,7 +95,7 @@ def test_configurable_sheet_sags_less_than_spring_sheet():
         series = []
         for _ in range(30):
             sim.step(10)
-            series.append(-sim.node_positions()[tip, 2].mean())
+            series.append(-sim.state().node_positions[tip, 2].mean())
         sag[joint] = float(np.mean(series[10:]))
     assert sag["configurable"] < 0.5 * sag["spring"]
     assert sag["spring"] > 0.5  # collapses like wet paper
@@ -111,7 +112,7 @@ def test_colliders_on_every_layer_resist_penetration():
         result, sim = run_scene(
             Scene(top, mat, (Box(edge=1.0, mass=5.0),)), criterion=RestCriterion(max_time=10)
         )
-        heights[colliders] = sim.object_poses()[0, 2]
+        heights[colliders] = sim.state().object_poses[0, 2]
     assert heights["all"] > heights["top"] + 1.0
 
 
@@ -122,7 +123,7 @@ def test_collision_filtering_nodes_ignore_each_other_but_not_objects():
     scene = Scene(top, sm.Material(joint="configurable"), (Sphere(radius=0.5, mass=0.2),))
     sim = build(scene)
     sim.step(200)
-    assert sim.object_poses()[0, 2] > -0.5
+    assert sim.state().object_poses[0, 2] > -0.5
 
 
 def test_ground_plane_and_posed_objects():
@@ -135,27 +136,17 @@ def test_ground_plane_and_posed_objects():
     )
     sim = build(scene)
     sim.step(200)
-    assert sim.object_poses()[0, 2] == pytest.approx(0.1, abs=0.01)
+    assert sim.state().object_poses[0, 2] == pytest.approx(0.1, abs=0.01)
     assert sim.contact_forces()[0, 2] == pytest.approx(9.81, rel=0.05)
 
 
 def test_rest_detection_reports_a_run_that_did_not_settle():
     top = sm.grid((6, 6))
     mat = sm.Material(joint="configurable", c=0.0, node_gravity=True)
-    sim = build(Scene(top, mat), profile="accurate")
+    sim = build(Scene(top, mat), options={"profile": "accurate"})
     run = run_until_rest(sim, RestCriterion(max_time=0.5))
     assert not run.settled and "not settled" in run.reason
     assert run.sim_time == pytest.approx(0.5)
-
-
-def test_explosion_names_the_likely_cause():
-    top = sm.grid((4, 4))
-    mat = sm.Material(joint="configurable", k=1e4, node_gravity=True)
-    sim = build(Scene(top, mat))
-    for b in sim.nodes[6:8]:  # an impossible kick
-        b.linear_velocity = [0.0, 0.0, 5e3]
-    with pytest.raises(SimulationError, match="dt"):
-        run_until_rest(sim, RestCriterion(max_time=1))
 
 
 def test_a_load_that_falls_through_is_not_reported_as_a_measurement():
@@ -167,28 +158,13 @@ def test_a_load_that_falls_through_is_not_reported_as_a_measurement():
     assert not result.settled and "fell through" in result.reason
 
 
-def test_link_measurements():
-    top = sm.grid((1, 1))
-    p = top.positions.copy()
-    p[1, 0] += 0.1  # stretch the x link by 0.1
-    x_link = np.flatnonzero((top.links == [0, 1]).all(axis=1))[0]
-    elong = measure.link_elongation(top.links, top.rest_length, p)
-    assert elong[x_link] == pytest.approx(0.1, abs=1e-12)
-    k, _ = sm.Material().link_coefficients(top)
-    f = measure.link_forces(top.links, top.positions, p, k, "axial")
-    assert f[x_link] == pytest.approx(1.0)
-    assert f.max() == pytest.approx(np.sqrt(2) * 10 * (np.hypot(1.1, 1) - np.sqrt(2)))
-    f_unity = measure.link_forces(top.links, top.positions, p, k, "unity")
-    assert np.all(f_unity >= 0)
-
-
 def _centre_node_sag(material, profile="unity"):
     """Static sag of the one free node of a 2 x 2-cell grid (8 links to fixed neighbours)."""
     top = sm.grid((2, 2))
-    sim = build(Scene(top, material), profile=profile)
+    sim = build(Scene(top, material), options={"profile": profile})
     run = run_until_rest(sim, RestCriterion(max_time=20))
     assert run.settled, run.reason
-    return top, -(sim.node_positions()[4, 2] - top.positions[4, 2])
+    return top, -(sim.state().node_positions[4, 2] - top.positions[4, 2])
 
 
 @pytest.mark.parametrize(

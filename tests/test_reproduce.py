@@ -1,13 +1,16 @@
-"""`springmesh reproduce` on a tiny selection: CSV, tables, plots, resume, bad options."""
+"""`springmesh reproduce` on a tiny selection: CSV, tables, plots, resume, engine runs,
+bad options."""
 
 import csv
 import json
+import shutil
 
 import pytest
 
 from springmesh.cli import main
+from springmesh.engines import describe
 from springmesh.errors import ParameterError
-from springmesh.reproduce import experiments, protocol, reproduce
+from springmesh.reproduce import experiment_inputs, experiments, protocol, report, reproduce, tables
 from springmesh.reproduce.protocol import Case
 
 TINY = [
@@ -15,35 +18,64 @@ TINY = [
     Case("sj-axial", 5, 1.0, 4.0),
     Case("sj-unity", 5, 10.0, 4.0),
     Case("cj", 5, 10.0, 4.0),
+    Case("cj", 5, 1.0, 4.0),
     Case("cj", 10, 10.0, 4.0),
     Case("cj", 10, 1.0, 4.0),
     Case("sj-axial", 5, 1.0, 4.0, scale=0.1),
 ]
+UNITY = {"profile": "unity"}
+ACCURATE = {"profile": "accurate"}
+
+
+def _store_experiments(out, options, small):
+    """Small experiments stored as a run of ``options`` would store them, so that
+    reproduce reuses them instead of running the full-size ones."""
+    (out / "experiments").mkdir(exist_ok=True)
+    for name, result in small.items():
+        record = {"inputs": experiment_inputs(name, "physx", options), "result": result}
+        path = out / "experiments" / f"{name}_physx-{options['profile']}.json"
+        path.write_text(json.dumps(record))
 
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("results")
+    fig4 = experiments.fig4_sheet(
+        duration=0.5, cells=4, size=2.0, runs=[("physx", UNITY), ("physx", ACCURATE)]
+    )
     small = {
-        "fig4": experiments.fig4_sheet(duration=0.5, cells=4, size=2.0),
-        "fig3_penetration": experiments.fig3_penetration(cells=4),
-        "fig3_shear": experiments.fig3_shear(cells=4),
+        "fig4": fig4,
+        "fig3_penetration": experiments.fig3_penetration(cells=4, options=UNITY),
+        "fig3_shear": experiments.fig3_shear(cells=4, options=UNITY),
     }
-    (out / "experiments").mkdir()
-    for name, result in small.items():  # stored results are reused, not recomputed
-        (out / "experiments" / f"{name}.json").write_text(json.dumps(result))
-    report = reproduce(out, cases=TINY, workers=2, progress=False)
-    return out, report
+    _store_experiments(out, UNITY, small)
+    report_path = reproduce(out, cases=TINY, workers=2, progress=False)
+    return out, report_path, fig4
+
+
+def _section(text, heading):
+    """The lines of the section whose heading starts with ``heading``."""
+    start = text.index("\n## " + heading)
+    end = text.find("\n## ", start + 1)
+    return text[start : end if end >= 0 else None].splitlines()
+
+
+def _table_rows(lines):
+    """Markdown table rows as lists of stripped cells, by their first cell."""
+    rows = [[c.strip() for c in ln.strip().strip("|").split("|")] for ln in lines]
+    return {r[0]: r[1:] for r in rows if len(r) > 1 and not r[0].startswith("---")}
 
 
 def test_csv_has_every_case_and_the_required_columns(tiny_run):
-    out, _ = tiny_run
+    out, _, _ = tiny_run
     with open(out / "cases.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == len(TINY)
     for col in ("joint", "cells", "cube_mass", "cube_edge", "d_mean", "k_eq", "settled",
-                "wall_time"):  # fmt: skip
+                "wall_time", "engine", "engine_options"):  # fmt: skip
         assert col in rows[0]
+    assert {(r["engine"], r["engine_options"]) for r in rows} == {("physx", "profile=unity")}
+    assert all(r["id"].endswith("_physx-unity") for r in rows)
     settled = [r for r in rows if r["settled"] == "True"]
     assert settled, "no case settled"
     for r in settled:
@@ -58,22 +90,115 @@ def test_csv_has_every_case_and_the_required_columns(tiny_run):
 
 
 def test_report_has_the_tables_and_plots(tiny_run):
-    out, report = tiny_run
-    text = report.read_text()
+    out, report_path, _ = tiny_run
+    text = report_path.read_text()
     for heading in ("Table 1", "Table 2", "Table 3", "Table 4", "Table 5", "Fig. 4", "Fig. 3",
                     "D_mean = a·F^b", "Section 5", "What differs"):  # fmt: skip
         assert heading in text
-    assert "181" in text and "63" in text  # Table 1
     # Paper values sit beside ours: 5x5 CJ cube-4 is 1.087 in the paper's Table 4.
     assert "/ 1.087 (" in text
+    # The stored small experiments were reused, not recomputed at full size.
+    assert "4x4 cells on 2 m" in text
     for png in ("d_mean_vs_resolution.png", "k_eq_vs_resolution.png", "k_eq_vs_load.png",
                 "deflection_profile.png", "fig4_tip_sag.png"):  # fmt: skip
         data = (out / png).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
 
 
+def test_table1_rows_are_the_papers(tiny_run):
+    _, report_path, _ = tiny_run
+    rows = _table_rows(_section(report_path.read_text(), "Table 1"))
+    # nodes, links, max connectivity (paper: grid 56 / 181 / 8, beehive 28 / 63 / 6)
+    assert rows["grid 6x7"][:3] == ["56", "181", "8"]
+    (beehive,) = [v for k, v in rows.items() if k.startswith("beehive 6x7")]
+    assert beehive[:3] == ["28", "63", "6"]
+
+
+def test_report_names_the_engine_run(tiny_run):
+    _, report_path, fig4 = tiny_run
+    text = report_path.read_text()
+    version = describe("physx")["version"]
+    assert f"Engine: physx (profile=unity), sapien {version}" in text
+    assert "Solver: PGS, 6/1 iterations" in text
+    assert "median physx (profile=unity) error against the oracle" in text
+    assert "| b (physx (profile=unity)) | b (oracle) |" in text
+    assert "D_mean physx (profile=unity) [m]" in text  # Section 5
+    assert "Configurable Joints; physx (profile=unity)." in text  # Fig. 3
+    assert "PhysX error" not in text and "b (PhysX)" not in text
+    # Fig. 4: one row per engine run, named by its label, with its final sags.
+    f4 = _table_rows(_section(text, "Fig. 4"))
+    for run in fig4["runs"]:
+        assert f4[run["label"]] == [
+            f"{run['spring']['final']:.2f}",
+            f"{run['configurable']['final']:.2f}",
+        ]
+    assert {run["label"] for run in fig4["runs"]} == {
+        "physx (profile=unity)",
+        "physx (profile=accurate)",
+    }
+
+
+def test_other_engine_options_are_a_separate_run(tiny_run, tmp_path, monkeypatch):
+    src, _, fig4 = tiny_run
+    out = tmp_path / "results"
+    shutil.copytree(src, out)  # the unity records are there
+    _store_experiments(out, ACCURATE, {"fig4": fig4})  # Fig. 4 runs both profiles
+    opts = tuple(ACCURATE.items())
+    acc = [Case("cj", 5, 1.0, 4.0, options=opts), Case("cj", 5, 10.0, 4.0, options=opts)]
+    uni = [Case(a.joint, a.cells, a.cube_mass, a.cube_edge, a.scale) for a in acc]
+    assert all(u in TINY for u in uni)  # the same cases with the default (unity) options
+    for a, u in zip(acc, uni, strict=True):
+        assert a.id != u.id and a.id.endswith("_physx-accurate")
+        assert a.inputs() != u.inputs() and a.inputs()["engine_options"] == ACCURATE
+    # A unity record where the accurate case's record would be is not taken for it.
+    shutil.copy(out / "cases" / f"{uni[0].id}.json", out / "cases" / f"{acc[0].id}.json")
+    assert protocol.load_done(acc[0], out) is None
+
+    calls = []
+    real = protocol.run_case
+
+    def counting(case, max_time=60.0):
+        calls.append(case.id)
+        return real(case, max_time)
+
+    monkeypatch.setattr(protocol, "run_case", counting)
+    path = reproduce(
+        out, cases=acc, workers=1, progress=False, experiments=("fig4",), options=ACCURATE
+    )
+    assert sorted(calls) == sorted(a.id for a in acc)  # nothing of the unity run reused
+    for u in uni:  # and the unity records are left as they were
+        assert (out / "cases" / f"{u.id}.json").read_bytes() == (
+            src / "cases" / f"{u.id}.json"
+        ).read_bytes()
+
+    with open(out / "cases.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert sorted(r["id"] for r in rows) == sorted(a.id for a in acc)
+    assert {(r["engine"], r["engine_options"]) for r in rows} == {("physx", "profile=accurate")}
+    text = path.read_text()
+    assert "Engine: physx (profile=accurate), sapien" in text
+    assert "Solver: TGS, 32/4 iterations" in text
+    assert "median physx (profile=accurate) error against the oracle" in text
+    assert "| b (physx (profile=accurate)) | b (oracle) |" in text
+    assert "physx (profile=unity)" not in text.split("## Fig. 4")[0]
+
+
+def test_report_refuses_rows_of_several_engine_runs(tmp_path):
+    rows = [
+        {"engine": "physx", "engine_options": UNITY},
+        {"engine": "physx", "engine_options": ACCURATE},
+    ]
+    with pytest.raises(ParameterError, match="exactly one engine") as e:
+        report.write(rows, {}, tmp_path)
+    assert "physx (profile=accurate); physx (profile=unity)" in str(e.value)
+    assert not (tmp_path / "reproduction.md").exists()
+    assert tables.engine_of(rows[:1]) == ("physx", UNITY)
+    with pytest.raises(ParameterError, match="exactly one engine"):
+        tables.engine_of([])
+
+
 def test_rerun_skips_finished_cases_and_resumes_after_interruption(tiny_run, monkeypatch):
-    out, _ = tiny_run
+    out, _, _ = tiny_run
     calls = []
     real = protocol.run_case
 

@@ -54,7 +54,7 @@ def test_grid_properties(c, s, conn):
     interior = ~top.perimeter
     assert np.all(deg[interior] == conn)
     assert np.all(deg[top.perimeter] < conn)
-    assert top.perimeter.sum() == (2 * (nx + ny) if nx > 0 and ny > 0 else top.n_nodes)
+    assert top.perimeter.sum() == 2 * (nx + ny)  # cells >= 1 on both sides
     assert len(top.triangles) == 2 * nx * ny
     assert math.isclose(surface_area(top), nx * ny * s * s, rel_tol=1e-9)
     assert np.all(triangle_normals_z(top) > 0)

@@ -11,12 +11,20 @@ import numpy as np
 import pytest
 
 import springmesh as sm
+from springmesh import engines
 from springmesh.cli import main
 from springmesh.errors import ParameterError
-from springmesh.viewer.app import ViewerApp, ViewerConfig
+from springmesh.io import height_colors
+from springmesh.viewer.app import ViewerApp
+from springmesh.viewer.config import DEFAULT_MATERIAL, ViewerConfig
 from springmesh.viewer.render import FrameData, Renderer, video, write_png
+from springmesh.viewer.sync import surface
+from tests.helpers import PlainSimulation
 
-SMALL = ViewerConfig(cells=(6, 6), size=(6.0, 6.0), cube_mass=1.0, cube_edge=2.0)
+SMALL = ViewerConfig(
+    cells=(6, 6), size=(6.0, 6.0), cube_mass=1.0, cube_edge=2.0,
+    material=DEFAULT_MATERIAL.replace(angular_drag=0.07),  # not in the panel: kept on rebuild
+)  # fmt: skip
 
 
 def _image(path: Path) -> np.ndarray:
@@ -77,20 +85,21 @@ def test_panel_actions_refuse_bad_values_and_the_loop_goes_on(app, tmp_path):
     sim = app.sim
     assert sim.time == pytest.approx(0.2)
     # A bad value typed into the panel: refused with a message, the old simulation runs on.
-    app.g_k.value = -1.0
-    app.request("rebuild", app._rebuild_from_panel)
+    panel = app.panel
+    panel.k.value = -1.0
+    app.press("rebuild")
     app.tick()
     assert "rebuild refused" in app.messages[-1] and "k=-1.0" in app.messages[-1]
-    assert app.g_message.content == app.messages[-1]
+    assert panel.message.content == app.messages[-1]
     assert app.sim is sim
-    app.g_cells.value = (4.5, 4.0)
-    app.g_k.value = 20.0
-    app.request("rebuild", app._rebuild_from_panel)
+    panel.cells.value = (4.5, 4.0)
+    panel.k.value = 20.0
+    app.press("rebuild")
     app.tick()
     assert "cells" in app.messages[-1] and app.sim is sim
-    app.g_size.value = "a b"
-    app.g_cells.value = (4.0, 4.0)
-    app.request("rebuild", app._rebuild_from_panel)
+    panel.size.value = "a b"
+    panel.cells.value = (4.0, 4.0)
+    app.press("rebuild")
     app.tick()
     assert "invalid size='a b'" in app.messages[-1]
     app.request("drop", lambda: app.drop_cube(-2.0, 1.0))
@@ -102,66 +111,145 @@ def test_panel_actions_refuse_bad_values_and_the_loop_goes_on(app, tmp_path):
     t = sim.time  # tick() also steps as real time asks
     app.advance(5)
     assert sim.time == pytest.approx(t + 0.05)
-    # Good values rebuild.
-    app.g_size.value = "4 4"
-    app.g_kind.value = "beehive"
-    app.g_joint.value = "spring"
-    app.g_gravity.value = True
-    app.request("rebuild", app._rebuild_from_panel)
+    # Good values rebuild; material parameters the panel does not show are kept.
+    panel.size.value = "4 4"
+    panel.kind.value = "beehive"
+    panel.joint.value = "spring"
+    panel.gravity.value = True
+    app.press("rebuild")
     app.tick()
     assert app.sim is not sim and app.sim.time < 0.1
     m = app.sim.scene.material
-    assert (m.k, m.joint, m.node_gravity) == (20.0, "spring", True)
+    assert (m.k, m.joint, m.node_gravity, m.angular_drag) == (20.0, "spring", True, 0.07)
     assert app.sim.scene.topology.kind == "beehive"
+    assert app.config.material is m and app.sim.scene.topology.n_nodes < 49
 
 
 def test_drop_pick_pin_drag_chart_screenshot_and_record(app, tmp_path):
     sim = app.sim
     assert len(sim.objects) == 1  # the configured cube
-    app.drop_cube(0.5, 1.0)
-    assert len(sim.objects) == 2 and sim.object_poses()[1, 2] > sim.object_poses()[0, 2]
+    assert app.drop_cube(0.5, 1.0) == 1
+    poses = sim.state().object_poses
+    assert len(sim.objects) == 2 and poses[1, 2] > poses[0, 2]
+    assert len(app.sync.objects) == 2  # and in the browser's scene
     app.advance(60)
     t, d, f = app.chart.arrays()
     assert len(t) >= 10 and d[-1] > 0 and f.max() > 0  # the cubes landed and pressed
     # Pick the centre node with a ray from above, drag it up, let it go.
     top = sim.scene.topology
     centre = int(np.argmin(np.linalg.norm(top.positions[:, :2], axis=1)))
-    p = sim.node_positions()[centre]
+    p = sim.state().node_positions[centre]
     assert app.pick(p + [0.1, 0.0, 10.0], np.array([-0.01, 0.0, -1.0])) == centre
+    assert app.panel.node.value == centre
+    assert app.pick(p + [10.0, 0.0, 10.0], np.array([0.0, 0.0, -1.0])) is None  # off the mesh
     app.set_dragging(True)
-    assert sim.node_pinned()[centre]
+    assert sim.state().node_pinned[centre]
     app.drag_to(p + [0.0, 0.0, 3.0])
     app.advance(1)
-    np.testing.assert_allclose(sim.node_positions()[centre], p + [0, 0, 3.0], atol=1e-5)
+    np.testing.assert_allclose(sim.state().node_positions[centre], p + [0, 0, 3.0], atol=1e-5)
     app.set_dragging(False)
-    assert not sim.node_pinned()[centre]
+    assert not sim.state().node_pinned[centre]
     app.pin(float(centre), True)
-    assert sim.node_pinned()[centre]
+    assert sim.state().node_pinned[centre]
+    app.set_dragging(True)  # a pinned node stays pinned after a drag
+    app.set_dragging(False)
+    assert sim.state().node_pinned[centre]
     with pytest.raises(ParameterError, match="node"):
         app.pin(0.0, False)  # a perimeter node is fixed by the material
-    # Screenshot and recording, offscreen.
+    with pytest.raises(ParameterError, match="node"):
+        app.pin(float(top.n_nodes), True)
+    # Screenshot (with the dropped cube) and recording, offscreen.
     shot = app.screenshot("shot.png")
     assert shot == tmp_path / "shot.png" and _not_blank(_image(shot))
-    app.g_rec_path.value = "rec.mp4"
+    assert app.messages[-1] == f"screenshot: {shot}"
+    app.panel.rec_path.value = "rec.mp4"
     app.set_recording(True)
     app.advance(20)  # 0.2 s at 25 frames/s
     app.set_recording(False)
     import imageio.v3 as iio
 
     assert len(iio.imread(tmp_path / "rec.mp4", index=None)) >= 5
+    assert "recorded" in app.messages[-1]
 
 
 def test_viewer_runs_the_grasp(app):
     app.start_grasp("abb-smart", 0.08)
-    assert app.grasp is not None and len(app.h_pads) == 3
+    assert app.grasp is not None and len(app.sync.pads) == 3
+    assert app.sim.time == pytest.approx(0.3)  # the cloth settled before the script starts
+    frames = []
     while not app.grasp.done:
         app.advance(50)
+        if app.grasp.phase_name == "rotate" and len(frames) < 1:
+            frames.append(app.frame(320, 240))  # the cloth held up by the pads
     r = app.grasp_result
     assert r is not None and r["gripper"] == "abb-smart"
     assert r["lift_achieved"] >= 0.8 * r["lift_commanded"] and r["released"]
     assert "grasp done" in app.messages[-1]
+    assert frames and _not_blank(frames[0])
+    t, _, force = app.chart.arrays()
+    assert force.max() > 0.5  # the chart shows the pads' grip force
     with pytest.raises(ParameterError, match="gripper"):
         app.start_grasp("franka", 0.1)
+    with pytest.raises(ParameterError, match="lift"):
+        app.start_grasp("abb-smart", 0.5)
+    app.press("reset")  # back to the configured material
+    app.tick()
+    assert app.grasp is None and app.sim.scene.topology.n_nodes == 49
+
+
+def test_an_engine_without_capabilities_runs_but_refuses_edits_and_the_grasp(tmp_path, monkeypatch):
+    import springmesh.gripper.script as script
+    import springmesh.viewer.app as viewer_app
+
+    def plain_build(*args, **kwargs):
+        return PlainSimulation(engines.build(*args, **kwargs))
+
+    monkeypatch.setattr(viewer_app, "build", plain_build)
+    monkeypatch.setattr(script, "build", plain_build)
+    app = ViewerApp(SMALL, port=0, out_dir=tmp_path)
+    try:
+        assert not isinstance(app.sim, engines.RuntimeEdits)
+        assert "no run-time edits" in app.messages[-1]
+        assert app.panel.drop.disabled and app.panel.pin.disabled and app.panel.drag.disabled
+        for name in ("drop", "pin", "grasp"):
+            app.press(name)
+            app.tick()
+            assert f"{name} refused" in app.messages[-1], app.messages[-1]
+            assert "'plain'" in app.messages[-1]
+        t = app.sim.time  # tick() steps as real time asks, too
+        app.advance(10)  # it still runs and draws
+        assert app.sim.time == pytest.approx(t + 0.1) and _not_blank(app.frame(320, 240))
+        assert len(app.sim.objects) == 1 and app.grasp is None
+    finally:
+        app.stop()
+
+
+def test_engine_and_options_come_from_the_config(tmp_path):
+    import dataclasses
+
+    cfg = dataclasses.replace(SMALL, options={"profile": "accurate"})
+    app = ViewerApp(cfg, port=0, out_dir=tmp_path)
+    try:
+        assert (app.sim.engine, app.sim.options.profile) == ("physx", "accurate")
+        app.press("reset")
+        app.tick()
+        assert app.sim.options.profile == "accurate"
+    finally:
+        app.stop()
+    with pytest.raises(ParameterError, match="profile"):
+        ViewerApp(dataclasses.replace(SMALL, options={"profile": "fast"}), port=0)
+
+
+def test_the_browser_surface_has_the_files_height_gradient():
+    top = sm.grid((4, 4), size=(1.0, 1.0))
+    p = top.positions.copy()
+    p[:, 2] = p[:, 0] * 0.5  # a 0.5 m slope: the full gradient, as io.height_colors
+    rgba = np.asarray(surface(top, p).visual.vertex_colors)
+    np.testing.assert_array_equal(rgba, height_colors(p[:, 2]))
+    p[:, 2] = 1e-7 * p[:, 0]  # float noise on a flat sheet: one colour (not blue to red)
+    assert np.ptp(height_colors(p[:, 2]), axis=0).max() == 255
+    rgba = np.asarray(surface(top, p).visual.vertex_colors)
+    assert np.ptp(rgba.astype(int), axis=0).max() <= 1
 
 
 def test_view_command_serves_then_stops(tmp_path, capsys):
@@ -175,6 +263,10 @@ def test_view_command_serves_then_stops(tmp_path, capsys):
     assert main(["view", "--k", "-1", "--port", "0"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "k=-1.0" in err
+    assert main(["view", "--profile", "fast", "--port", "0"]) == 2
+    assert "profile" in capsys.readouterr().err
+    assert main(["view", "--grasp", "franka", "--port", "0"]) == 2
+    assert "gripper" in capsys.readouterr().err
 
 
 def _chromium() -> str | None:
@@ -239,14 +331,14 @@ def test_browser_loads_panel_changes_a_parameter_rebuilds_and_screenshots(tmp_pa
 
             sim = app.sim
             set_number("k [N/m]", "-3")
-            assert _wait(lambda: app.g_k.value == -3.0)
+            assert _wait(lambda: app.panel.k.value == -3.0)
             click("button", "Rebuild")
             assert _wait(lambda: any("refused" in m for m in app.messages))
             page.wait_for_function("document.body.innerText.includes('rebuild refused')")
             assert app.sim is sim  # the loop lives on with the old simulation
 
             set_number("k [N/m]", "25")
-            assert _wait(lambda: app.g_k.value == 25.0)
+            assert _wait(lambda: app.panel.k.value == 25.0)
             click("button", "Rebuild")
             assert _wait(lambda: app.sim is not sim and app.sim.scene.material.k == 25.0)
             assert _wait(lambda: app.sim.time > 0.2)  # running live

@@ -54,3 +54,19 @@ def check_int(name: str, value: Any, minimum: int) -> int:
     if v < minimum:
         raise ParameterError(name, value, f"must be an integer >= {minimum}")
     return v
+
+
+def check_index(name: str, index: Any, n: int) -> int:
+    """An integer index in 0..n-1 (a node, a link, an object)."""
+    ok = not isinstance(index, bool) and hasattr(index, "__index__") and 0 <= index < n
+    if not ok:
+        raise ParameterError(name, index, f"must be an index in 0..{n - 1}")
+    return int(index)
+
+
+class EngineUnavailableError(SpringmeshError):
+    """An engine whose package is not installed."""
+
+
+class UnsupportedSceneError(SpringmeshError):
+    """A scene that an engine cannot realise; raised before anything is built."""

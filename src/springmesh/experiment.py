@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 
 from springmesh import engines, measure
-from springmesh.engines.base import RestCriterion
+from springmesh.engines import EngineOptions
+from springmesh.rest import RestCriterion, run_until_rest
 from springmesh.scene import Scene
 
 
@@ -35,7 +36,7 @@ class Result:
     contact_force: float | None  # upward contact force on the objects at the end
     load_mass: float
     engine: str
-    profile: str
+    engine_options: dict[str, Any]
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -46,15 +47,13 @@ class Result:
 
 def load_lost(sim: engines.Simulation) -> bool:
     """True when an object fell through the mesh (below its lowest node by a clear margin)."""
-    scene = sim.scene
-    if not scene.objects:
-        return False
-    r = scene.material.radius(scene.topology)
-    z_low = sim.node_positions()[:, 2].min()
-    for i, o in enumerate(scene.objects):
-        if sim.object_poses()[i, 2] < z_low - 2 * r - 2 * o.half_height:
-            return True
-    return False
+    s = sim.state()
+    r = sim.scene.material.radius(sim.scene.topology)
+    z_low = s.node_positions[:, 2].min()
+    return any(
+        pose[2] < z_low - 2 * r - 2 * o.half_height
+        for pose, o in zip(s.object_poses, sim.objects, strict=True)
+    )
 
 
 def _lost_reason(sim: engines.Simulation) -> str | None:
@@ -63,19 +62,20 @@ def _lost_reason(sim: engines.Simulation) -> str | None:
 
 def run_scene(
     scene: Scene,
-    engine: str = "physx",
+    engine: str = engines.DEFAULT_ENGINE,
+    options: EngineOptions | dict[str, Any] | None = None,
     criterion: RestCriterion | None = None,
-    **engine_options: Any,
 ) -> tuple[Result, engines.Simulation]:
-    """Build ``scene`` in ``engine``, run it to rest, and measure."""
+    """Build ``scene`` in ``engine`` with its ``options``, run it to rest, and measure."""
     c = criterion or RestCriterion()
     t0 = time.perf_counter()
-    sim = engines.build(scene, engine, **engine_options)
+    sim = engines.build(scene, engine, options)
     build_time = time.perf_counter() - t0
 
-    run = engines.run_until_rest(sim, c, stop=_lost_reason)
+    run = run_until_rest(sim, c, stop=_lost_reason)
     top = scene.topology
-    pos = sim.node_positions()
+    state = sim.state()
+    pos = state.node_positions
     dm = measure.d_mean(top.positions, pos, scene.fixed)
     mass = float(sum(o.mass for o in scene.objects))
     forces = sim.contact_forces()
@@ -90,10 +90,10 @@ def run_scene(
         build_time=build_time,
         steps_per_second=run.steps_per_second,
         max_deflection=float(measure.node_deformation(top.positions, pos).max(initial=0.0)),
-        load_height=float(sim.object_poses()[0, 2]) if scene.objects else None,
+        load_height=float(state.object_poses[0, 2]) if scene.objects else None,
         contact_force=float(np.sum(forces[:, 2])) if scene.objects else None,
         load_mass=mass,
         engine=sim.engine,
-        profile=getattr(getattr(sim, "profile", None), "name", ""),
+        engine_options=sim.options.to_dict(),
     )
     return result, sim

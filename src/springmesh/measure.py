@@ -1,4 +1,5 @@
-"""Measurements: pure functions of state arrays (no engine, no scene objects needed).
+"""Measurements: pure functions of state arrays (no engine needed). Link forces come from
+the force laws in ``links``.
 
 Sign convention: displacements and D_mean are positive downward (a load pushes the mesh down).
 """
@@ -7,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from springmesh.links import link_vectors
+from springmesh.links import static_force as link_forces  # noqa: F401  (a measurement too)
 from springmesh.scene import GRAVITY
 
 
@@ -28,36 +31,11 @@ def k_eq(mass: float, d_mean_value: float, g: float = GRAVITY) -> float:
     return float(mass * g / d_mean_value) if d_mean_value > 0 else float("inf")
 
 
-def link_vectors(links: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """(M, 3) vector from each link's first node to its second."""
-    p = np.asarray(positions)
-    return p[links[:, 1]] - p[links[:, 0]]
-
-
 def link_elongation(
     links: np.ndarray, rest_length: np.ndarray, positions: np.ndarray
 ) -> np.ndarray:
     """(M,) length minus rest length [m] (axial strain times rest length)."""
     return np.linalg.norm(link_vectors(links, positions), axis=1) - rest_length
-
-
-def link_forces(
-    links: np.ndarray,
-    reference: np.ndarray,
-    positions: np.ndarray,
-    stiffness: np.ndarray,
-    model: str = "axial",
-) -> np.ndarray:
-    """(M,) static spring force magnitude [N] of each link.
-
-    model "axial": k * (length - rest length), positive in tension.
-    model "unity": coincident-anchor spring, k * |relative displacement since start|.
-    """
-    if model == "axial":
-        rest = np.linalg.norm(link_vectors(links, reference), axis=1)
-        return stiffness * link_elongation(links, rest, positions)
-    rel = link_vectors(links, positions) - link_vectors(links, reference)
-    return stiffness * np.linalg.norm(rel, axis=1)
 
 
 def max_speed(velocities: np.ndarray) -> float:

@@ -1,11 +1,9 @@
 """Static-equilibrium oracle: the rest state as the minimum of total potential energy.
 
 Engine-independent, for checking every engine. Unknowns are the free nodes' positions and the
-height of one rigid cube (free to move vertically only, centred where it was placed). Springs:
-
-- "axial": E = 1/2 k (|x_b - x_a| - r)^2, the textbook spring with rest length r;
-- "unity": E = 1/2 k (|u| - tol)_+^2 with u = (x_b - x_a) - (X_b - X_a), Unity's Spring Joint
-  with coincident anchors and rotations frozen: a linear spring on the relative displacement.
+height of one rigid cube (free to move vertically only, centred where it was placed). The
+Spring Joint's energy is the force law of ``links`` ("axial": the spring with its rest length;
+"unity": Unity's coincident-anchor spring with its tolerance dead zone, rotations frozen).
 
 The cube rests on the node spheres through unilateral, frictionless contact: a penalty
 1/2 kappa p^2 on each sphere's penetration p into the box, with kappa raised until D_mean stops
@@ -22,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
 
-from springmesh import measure
+from springmesh import links, measure
 from springmesh.errors import ParameterError, SimulationError, check_choice
 from springmesh.scene import Box, Scene
 
@@ -36,32 +34,6 @@ class OracleResult:
     penalty: float  # final contact stiffness kappa [N/m]
     iterations: int  # Newton iterations, all penalty levels together
     contact_force: float  # total upward force of the spheres on the cube [N]
-
-
-def _link_terms(d: np.ndarray, rest: np.ndarray, k: np.ndarray, model: str, tol: float):
-    """Energy, gradient (M, 3) w.r.t. d, and PSD Hessian blocks (M, 3, 3) of each link."""
-    length = np.linalg.norm(d, axis=1)
-    safe = np.maximum(length, 1e-12)
-    n = d / safe[:, None]
-    if model == "axial":
-        stretch = length - rest
-        energy = 0.5 * k * stretch**2
-        grad = (k * stretch)[:, None] * n
-        # Exact Hessian: k [n n^T + (1 - r/L)(I - n n^T)]; the transverse part is clamped at 0
-        # (compressed springs) so that every Newton matrix is positive semi-definite.
-        trans = np.clip(1.0 - rest / safe, 0.0, None)
-    else:
-        excess = np.clip(length - tol, 0.0, None)
-        energy = 0.5 * k * excess**2
-        grad = (k * excess)[:, None] * n
-        trans = np.where(length > tol, 1.0 - tol / safe, 0.0) if tol > 0 else np.ones_like(k)
-        if tol <= 0:
-            grad = k[:, None] * d
-    nn = n[:, :, None] * n[:, None, :]
-    eye = np.eye(3)[None]
-    active = (length > tol) if model == "unity" else np.ones_like(k, bool)
-    hess = k[:, None, None] * (nn * active[:, None, None] + trans[:, None, None] * (eye - nn))
-    return energy, grad, hess
 
 
 def _box_contact(
@@ -95,14 +67,11 @@ def solve(
     if len(scene.objects) > 1 or (scene.objects and not isinstance(scene.objects[0], Box)):
         raise ParameterError("objects", scene.objects, "the oracle takes at most one Box")
     k, _ = mat.link_coefficients(top)
-    tol = mat.tolerance if model == "unity" else 0.0
     fixed = scene.fixed
     free = np.flatnonzero(~fixed)
     n_free = len(free)
     X = top.positions
     a, b = top.links[:, 0], top.links[:, 1]
-    ref = X[b] - X[a]
-    rest = top.rest_length
     g = scene.gravity
     node_weight = mat.node_mass * g if mat.node_gravity else 0.0
     cube = scene.objects[0] if scene.objects else None
@@ -124,9 +93,9 @@ def solve(
 
     def energy_grad_hess(v: np.ndarray, kappa: float, want_hess: bool = True):
         p, zc = unpack(v)
-        d = p[b] - p[a]
-        e_l, g_l, h_l = _link_terms(d if model == "axial" else d - ref, rest, k, model, tol)
-        energy = float(e_l.sum()) + node_weight * float(p[free, 2].sum())
+        terms = links.spring_terms(top, mat, p, model, want_hess)
+        g_l, h_l = terms.grad, terms.hess
+        energy = float(terms.energy.sum()) + node_weight * float(p[free, 2].sum())
         grad = np.zeros(nv)
         # Scatter link gradients: +g on b, -g on a (only for free nodes).
         for nodes, sign in ((b, 1.0), (a, -1.0)):

@@ -144,17 +144,32 @@ class Scene:
         return self.material.fixed_nodes(self.topology) if self.pins is None else self.pins
 
     def object_position(self, i: int) -> np.ndarray:
-        """Start position of object i: its own, or centred just above the mesh's top spheres."""
+        """Start position of object i: its own, or placed above the mesh and the objects
+        auto-placed before it (see :func:`place_above`)."""
         o = self.objects[i]
         if o.position is not None:
             return np.asarray(o.position, dtype=float)
-        top = self.topology
-        p = top.positions
-        r = self.material.radius(top)
-        centre = (p.max(axis=0) + p.min(axis=0)) / 2
-        z = p[:, 2].max() + r + o.half_height + self.drop_gap
-        # Objects placed above one another if several are auto-placed.
+        stack_top = None
         for j in range(i):
             if self.objects[j].position is None:
-                z += 2 * self.objects[j].half_height + self.drop_gap
-        return np.array([centre[0], centre[1], z])
+                stack_top = float(self.object_position(j)[2]) + self.objects[j].half_height
+        r = self.material.radius(self.topology)
+        return place_above(self.topology.positions, r, o, stack_top, self.drop_gap)
+
+
+def place_above(
+    node_positions: np.ndarray,
+    radius: float,
+    obj: RigidObject,
+    stack_top: float | None = None,
+    gap: float = 0.01,
+) -> np.ndarray:
+    """Where an object is placed on a mesh: centred over the nodes' footprint, its bottom
+    ``gap`` above the highest node sphere, or above ``stack_top`` (the top of the objects
+    already there) if that is higher. The one placement rule of springmesh."""
+    p = np.asarray(node_positions)
+    centre = (p.max(axis=0) + p.min(axis=0)) / 2
+    floor = float(p[:, 2].max()) + radius
+    if stack_top is not None:
+        floor = max(floor, stack_top)
+    return np.array([centre[0], centre[1], floor + gap + obj.half_height])

@@ -1,39 +1,134 @@
-"""Engine adapters: each turns a Scene into a Simulation (see engines.base).
+"""Engines: each turns a Scene into a Simulation (see engines.protocol). A registry by name.
 
-Adding an engine is adding a module here and a line in ENGINES.
+An engine is a folder here whose ``__init__`` imports nothing heavy and provides:
+
+- ``Options``: a frozen dataclass of its typed options (a subclass of EngineOptions);
+- ``SUMMARY`` and ``PACKAGE`` (the distribution it needs, for a one-line "not installed");
+- ``version() -> str``, ``CAPABILITIES`` (names from engines.protocol.CAPABILITIES);
+- ``check_scene(scene, options)``: raise UnsupportedSceneError naming what it cannot realise;
+- ``create(scene, options) -> Simulation``: import the engine's package and build;
+- optionally ``VARIANTS`` (option sets that reports compare) and ``settings(options) -> str``
+  (what the options mean, in words, for reports).
+
+Adding an engine is adding its folder and a line in ``_MODULES``; see docs/architecture.md.
 """
 
 from __future__ import annotations
 
-from springmesh.engines.base import (
-    RestCriterion,
-    RunResult,
+import dataclasses
+import importlib
+import importlib.util
+from collections.abc import Mapping
+from types import ModuleType
+from typing import Any
+
+from springmesh.engines.protocol import (
+    CAPABILITIES,
+    EngineOptions,
+    KinematicBodies,
+    RuntimeEdits,
     Simulation,
-    check_state,
-    run_until_rest,
-    stability_hint,
+    State,
+    capabilities_of,
 )
-from springmesh.errors import check_choice
+from springmesh.errors import EngineUnavailableError, ParameterError, check_choice
 from springmesh.scene import Scene
 
-ENGINES = ("physx",)
+# name -> module of the engine's folder (imported on demand).
+_MODULES: dict[str, str] = {
+    "physx": "springmesh.engines.physx",
+}
+ENGINES: tuple[str, ...] = tuple(_MODULES)
+DEFAULT_ENGINE = "physx"
 
 
-def build(scene: Scene, engine: str = "physx", **options) -> Simulation:
-    """Build a simulation of ``scene`` in the named engine (imported on demand)."""
-    check_choice("engine", engine, ENGINES)
-    from springmesh.engines.physx import PhysxSimulation
+def engine_module(name: str) -> ModuleType:
+    """The engine's folder module (light: its options, checks and facts, not its package)."""
+    check_choice("engine", name, ENGINES)
+    return importlib.import_module(_MODULES[name])
 
-    return PhysxSimulation(scene, **options)
+
+def available(name: str) -> bool:
+    """Whether the engine's package is installed."""
+    return importlib.util.find_spec(engine_module(name).PACKAGE) is not None
+
+
+def make_options(name: str, options: EngineOptions | Mapping[str, Any] | None = None) -> Any:
+    """Typed options of engine ``name`` from an instance, a mapping (CLI, records) or None."""
+    cls = engine_module(name).Options
+    if options is None:
+        return cls()
+    if isinstance(options, cls):
+        return options
+    if isinstance(options, EngineOptions):
+        raise ParameterError("options", type(options).__name__, f"must be {name}'s options")
+    if not isinstance(options, Mapping):
+        raise ParameterError("options", options, "must be engine options or a mapping")
+    fields = {f.name for f in dataclasses.fields(cls)}
+    for key in options:
+        if key not in fields:
+            allowed = ", ".join(sorted(fields)) or "none"
+            raise ParameterError(f"{name} option", key, f"is not an option (options: {allowed})")
+    return cls(**options)
+
+
+def check_scene(scene: Scene, engine: str = DEFAULT_ENGINE, options: Any = None) -> None:
+    """Raise UnsupportedSceneError if ``engine`` cannot realise ``scene`` (nothing is built)."""
+    engine_module(engine).check_scene(scene, make_options(engine, options))
+
+
+def build(
+    scene: Scene,
+    engine: str = DEFAULT_ENGINE,
+    options: EngineOptions | Mapping[str, Any] | None = None,
+) -> Simulation:
+    """Build a simulation of ``scene`` in the named engine, with its typed ``options``."""
+    mod = engine_module(engine)
+    opts = make_options(engine, options)
+    mod.check_scene(scene, opts)
+    if not available(engine):
+        raise EngineUnavailableError(
+            f"engine {engine!r} needs the Python package {mod.PACKAGE!r}, which is not installed"
+        )
+    return mod.create(scene, opts)
+
+
+def settings(name: str, options: EngineOptions | Mapping[str, Any] | None = None) -> str:
+    """The engine's own words for what ``options`` mean (its optional ``settings``), or ""."""
+    describe_options = getattr(engine_module(name), "settings", None)
+    return describe_options(make_options(name, options)) if describe_options else ""
+
+
+def describe(name: str) -> dict[str, Any]:
+    """What the engine is: summary, package, version, capabilities, options and defaults."""
+    mod = engine_module(name)
+    ok = available(name)
+    return {
+        "engine": name,
+        "summary": mod.SUMMARY,
+        "package": mod.PACKAGE,
+        "available": ok,
+        "version": mod.version() if ok else None,
+        "capabilities": list(mod.CAPABILITIES),
+        "options": mod.Options().to_dict(),
+    }
 
 
 __all__ = [
+    "CAPABILITIES",
+    "DEFAULT_ENGINE",
     "ENGINES",
-    "RestCriterion",
-    "RunResult",
+    "EngineOptions",
+    "KinematicBodies",
+    "RuntimeEdits",
     "Simulation",
+    "State",
+    "available",
     "build",
-    "check_state",
-    "run_until_rest",
-    "stability_hint",
+    "capabilities_of",
+    "check_scene",
+    "describe",
+    "engine_module",
+    "make_options",
+    "settings",
 ]

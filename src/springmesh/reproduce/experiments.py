@@ -3,15 +3,28 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from springmesh.engines import DEFAULT_ENGINE
 
-def fig4_sheet(duration: float = 4.0, cells: int = 10, size: float = 5.0) -> dict[str, Any]:
+
+def engine_label(engine: str, options: Mapping[str, Any]) -> str:
+    """How reports name an engine run: "physx (profile=unity)"."""
+    opts = ", ".join(f"{k}={v}" for k, v in options.items())
+    return f"{engine} ({opts})" if opts else engine
+
+
+def fig4_sheet(
+    duration: float = 4.0,
+    cells: int = 10,
+    size: float = 5.0,
+    runs: Sequence[tuple[str, Mapping[str, Any]]] = ((DEFAULT_ENGINE, {}),),
+) -> dict[str, Any]:
     """A sheet held along one edge under gravity: tip sag over time, Spring vs Configurable,
-    under both engine profiles. The original's cloth scene values: k = 1000 N/m,
+    for each (engine, options) of ``runs``. The original's cloth scene values: k = 1000 N/m,
     c = 100 N s/m, node mass 0.01 kg."""
     import springmesh as sm
     from springmesh.engines import build
@@ -19,33 +32,36 @@ def fig4_sheet(duration: float = 4.0, cells: int = 10, size: float = 5.0) -> dic
 
     top = sm.grid((cells, cells), size=(size, size))
     tip = np.isclose(top.positions[:, 0], top.positions[:, 0].max())
-    profiles = ("unity", "accurate")
-    out: dict[str, Any] = {
-        "cells": cells,
-        "size": size,
-        "k": 1000.0,
-        "c": 100.0,
-        "profiles": list(profiles),
-    }
-    for prof in profiles:
-        out[prof] = {}
+    out: dict[str, Any] = {"cells": cells, "size": size, "k": 1000.0, "c": 100.0, "runs": []}
+    for engine, options in runs:
+        run: dict[str, Any] = {}
         for joint in ("spring", "configurable"):
             mat = sm.Material(joint=joint, k=1000.0, c=100.0, fixed="edge-xmin", node_gravity=True)
-            sim = build(Scene(top, mat), profile=prof)
+            sim = build(Scene(top, mat), engine, options)
             t, sag = [0.0], [0.0]
             while sim.time < duration - 1e-9:
                 sim.step(5)
                 t.append(sim.time)
-                sag.append(float(-(sim.node_positions()[tip, 2] - top.positions[tip, 2]).mean()))
-            out[prof][joint] = {"t": t, "tip_sag": sag, "final": float(np.mean(sag[-2:]))}
+                z = sim.state().node_positions[tip, 2]
+                sag.append(float(-(z - top.positions[tip, 2]).mean()))
+            run[joint] = {"t": t, "tip_sag": sag, "final": float(np.mean(sag[-2:]))}
+        opts = sim.options.to_dict()
+        label = engine_label(engine, opts)
+        out["runs"].append({"label": label, "engine": engine, "options": opts, **run})
     return out
 
 
-def fig3_penetration(cells: int = 8, layers: int = 3, mass: float = 5.0) -> dict[str, Any]:
+def fig3_penetration(
+    cells: int = 8,
+    layers: int = 3,
+    mass: float = 5.0,
+    engine: str = DEFAULT_ENGINE,
+    options: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
     """A cube pressed into a multilayer pad: colliders on every layer against the top only."""
     import springmesh as sm
-    from springmesh.engines import RestCriterion
     from springmesh.experiment import run_scene
+    from springmesh.rest import RestCriterion
     from springmesh.scene import Box, Scene
 
     top = sm.multilayer((cells, cells), size=(cells, cells), layers=layers, separation=0.5)
@@ -57,25 +73,32 @@ def fig3_penetration(cells: int = 8, layers: int = 3, mass: float = 5.0) -> dict
             collider_radius=0.3,
             freeze_bottom_layer=True,
         )
-        res, sim = run_scene(
-            Scene(top, mat, (Box(edge=1.0, mass=mass),)), criterion=RestCriterion(max_time=20)
-        )
-        start = sim.scene.object_position(0)[2]
+        scene = Scene(top, mat, (Box(edge=1.0, mass=mass),))
+        res, sim = run_scene(scene, engine, options, RestCriterion(max_time=20))
+        start = scene.object_position(0)[2]
         out[colliders] = {
             "settled": res.settled,
             "reason": res.reason,
-            "penetration": float(start - sim.object_poses()[0, 2]),
+            "penetration": float(start - sim.state().object_poses[0, 2]),
             "d_mean": res.d_mean,
         }
+    out.update(engine=engine, options=sim.options.to_dict())
     return out
 
 
-def fig3_shear(cells: int = 8, layers: int = 3, force: float = 0.05) -> dict[str, Any]:
+def fig3_shear(
+    cells: int = 8,
+    layers: int = 3,
+    force: float = 0.05,
+    engine: str = DEFAULT_ENGINE,
+    options: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
     """A lateral force on every top-layer node of a pad with a frozen bottom layer: the
     mean shear displacement of the top layer, with only vertical inter-layer links against
     vertical + 4 diagonals (the paper's 5-connectivity)."""
     import springmesh as sm
-    from springmesh.engines import RestCriterion, build, run_until_rest
+    from springmesh.engines import build
+    from springmesh.rest import RestCriterion, run_until_rest
     from springmesh.scene import Scene
 
     out: dict[str, Any] = {"cells": cells, "layers": layers, "force_per_node": force}
@@ -84,13 +107,15 @@ def fig3_shear(cells: int = 8, layers: int = 3, force: float = 0.05) -> dict[str
         mat = sm.Material(
             joint="spring", spring_model="axial", fixed="none", freeze_bottom_layer=True, c=2.0
         )
-        sim = build(Scene(top, mat), profile="unity")
+        sim = build(Scene(top, mat), engine, options)
         f = np.zeros((top.n_nodes, 3))
         f[top.layer == 0, 0] = force
         sim.set_node_forces(f)
         run = run_until_rest(sim, RestCriterion(max_time=30))
-        dx = sim.node_positions()[top.layer == 0, 0] - top.positions[top.layer == 0, 0]
+        top_layer = top.layer == 0
+        dx = sim.state().node_positions[top_layer, 0] - top.positions[top_layer, 0]
         out[mode] = {"settled": run.settled, "reason": run.reason, "shear": float(dx.mean())}
+    out.update(engine=engine, options=sim.options.to_dict())
     return out
 
 

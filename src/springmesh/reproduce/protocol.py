@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from springmesh.engines import DEFAULT_ENGINE, make_options
 from springmesh.errors import ParameterError, check_choice, check_positive
 from springmesh.io import atomic_write_text
 from springmesh.reproduce import paper
@@ -30,7 +31,7 @@ JOINTS: dict[str, dict[str, Any]] = {
     "cj": dict(joint="configurable"),
 }
 ORACLE_MODEL = {"sj-unity": "unity", "sj-axial": "axial"}  # the CJ has no oracle
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2  # 2: cases name their engine and its options
 
 
 @dataclasses.dataclass(frozen=True, order=True)
@@ -40,10 +41,15 @@ class Case:
     cube_mass: float
     cube_edge: float
     scale: float = 1.0  # geometry and load scale (section 5: 1, 0.1, 0.01)
-    profile: str = "unity"
+    engine: str = DEFAULT_ENGINE
+    # The engine's options as sorted (key, value) pairs, every option spelled out (hashable,
+    # and equal for equal options however they were given); () on input: the defaults.
+    options: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         check_choice("joint", self.joint, tuple(JOINTS))
+        opts = make_options(self.engine, dict(self.options)).to_dict()
+        object.__setattr__(self, "options", tuple(sorted(opts.items())))
         if int(self.cells) < 1:
             raise ParameterError("cells", self.cells, "must be >= 1")
         check_positive("cube_mass", self.cube_mass)
@@ -55,18 +61,27 @@ class Case:
         s = f"{self.joint}_c{self.cells}_m{self.cube_mass:g}_e{self.cube_edge:g}"
         if self.scale != 1.0:
             s += f"_s{self.scale:g}"
-        return s + ("" if self.profile == "unity" else f"_{self.profile}")
+        return s + f"_{self.engine}" + "".join(f"-{v}" for _, v in self.options)
+
+    @property
+    def engine_options(self) -> dict[str, Any]:
+        return dict(self.options)
 
     def inputs(self) -> dict[str, Any]:
+        """What the case's record must match to be reused on a rerun (JSON values)."""
         d = dataclasses.asdict(self)
+        del d["options"]
+        d["engine_options"] = self.engine_options
         d["protocol_version"] = PROTOCOL_VERSION
         return d
 
 
-def paper_cases(joints: Iterable[str] = tuple(JOINTS)) -> list[Case]:
+def paper_cases(
+    joints: Iterable[str] = tuple(JOINTS), engine: str = DEFAULT_ENGINE, options: Any = ()
+) -> list[Case]:
     """Every case of the paper's section 4: resolutions x masses x edges, per joint set-up."""
     return [
-        Case(j, c, m, e)
+        Case(j, c, m, e, engine=engine, options=options)
         for j in joints
         for c in paper.RESOLUTIONS
         for m in paper.CUBE_MASSES
@@ -74,13 +89,14 @@ def paper_cases(joints: Iterable[str] = tuple(JOINTS)) -> list[Case]:
     ]
 
 
-def quick_cases() -> list[Case]:
+def quick_cases(engine: str = DEFAULT_ENGINE, options: Any = ()) -> list[Case]:
     """A selection that finishes in minutes: 10 kg over every edge at 5, 10 and 20 cells
     (Tables 2 and 4), and 1 and 5 kg with the 4 m cube at 10 and 20 cells (Tables 3 and 5)."""
     out = []
     for j in JOINTS:
-        out += [Case(j, c, 10.0, e) for c in (5, 10, 20) for e in paper.CUBE_EDGES]
-        out += [Case(j, c, m, 4.0) for c in (10, 20) for m in (1.0, 5.0)]
+        grid = [(c, 10.0, e) for c in (5, 10, 20) for e in paper.CUBE_EDGES]
+        grid += [(c, m, 4.0) for c in (10, 20) for m in (1.0, 5.0)]
+        out += [Case(j, c, m, e, engine=engine, options=options) for c, m, e in grid]
     return out
 
 
@@ -96,17 +112,17 @@ def build_scene(case: Case):
 
 
 def run_case(case: Case, max_time: float = 60.0) -> dict[str, Any]:
-    """Run one case in PhysX (and its oracle, for the Spring Joints); a JSON-ready record."""
+    """Run one case in its engine (and its oracle, for the Spring Joints); a JSON record."""
     from springmesh import measure, oracle
-    from springmesh.engines import RestCriterion
     from springmesh.errors import SimulationError
     from springmesh.experiment import run_scene
+    from springmesh.rest import RestCriterion
 
     scene = build_scene(case)
     top = scene.topology
     try:
         result, sim = run_scene(
-            scene, criterion=RestCriterion(max_time=max_time), profile=case.profile
+            scene, case.engine, case.engine_options, RestCriterion(max_time=max_time)
         )
     except SimulationError as e:  # recorded, not fatal: the other cases still run
         row = case.inputs()
@@ -126,7 +142,7 @@ def run_case(case: Case, max_time: float = 60.0) -> dict[str, Any]:
             oracle_rel_err=None,
         )
         return row
-    pos = sim.node_positions()
+    pos = sim.state().node_positions
     ok = result.settled
     x, w = measure.centre_line_profile(top.positions, pos)
     row: dict[str, Any] = case.inputs()
@@ -228,7 +244,8 @@ def run_cases(
 
 
 CSV_COLUMNS = (
-    "id", "joint", "cells", "cube_mass", "cube_edge", "scale", "profile", "nodes", "links",
+    "id", "joint", "cells", "cube_mass", "cube_edge", "scale", "engine", "engine_options",
+    "nodes", "links",
     "spacing", "d_mean", "k_eq", "settled", "reason", "sim_time", "wall_time", "build_time",
     "steps_per_second", "load_height", "contact_force", "max_deflection", "d_mean_at_stop",
     "oracle_d_mean", "oracle_k_eq", "oracle_rel_err",
@@ -243,8 +260,16 @@ def write_csv(rows: Sequence[dict[str, Any]], path: str | os.PathLike) -> None:
     w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, extrasaction="ignore")
     w.writeheader()
     for r in rows:
-        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_COLUMNS})
+        w.writerow({k: _csv_value(r.get(k)) for k in CSV_COLUMNS})
     atomic_write_text(path, buf.getvalue())
+
+
+def _csv_value(v: Any) -> Any:
+    if v is None:
+        return ""
+    if isinstance(v, dict):  # engine options: one cell, key=value pairs
+        return " ".join(f"{k}={x}" for k, x in v.items())
+    return v
 
 
 def mean_or_none(values: Iterable[float | None]) -> float | None:

@@ -7,8 +7,10 @@ uses a checkerboard of them. Meshes are centred on the origin in x and y; layer 
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -309,11 +311,25 @@ def multilayer(
     )
 
 
+BUILDERS = {"grid": grid, "beehive": beehive, "multilayer": multilayer}
+KINDS: tuple[str, ...] = tuple(BUILDERS)
+
+
+def build(kind: str, **params: Any) -> Topology:
+    """The topology of ``kind`` ("grid", "beehive", "multilayer") from its builder's
+    parameters. Parameters the kind does not take are ignored (``layers`` for a grid), so
+    that one set of options serves every kind. The one way to build a topology by name."""
+    if kind not in BUILDERS:
+        raise ParameterError("kind", kind, "must be one of " + ", ".join(map(repr, KINDS)))
+    builder = BUILDERS[kind]
+    taken = inspect.signature(builder).parameters
+    return builder(**{k: v for k, v in params.items() if k in taken})
+
+
 def from_params(params: dict) -> Topology:
     """Rebuild a topology from its ``params`` (as stored in a description file)."""
     p = dict(params)
     kind = p.pop("kind", None)
-    builders = {"grid": grid, "beehive": beehive, "multilayer": multilayer}
-    if kind not in builders:
-        raise ParameterError("kind", kind, "must be one of 'grid', 'beehive', 'multilayer'")
-    return builders[kind](**p)
+    if kind not in BUILDERS:
+        raise ParameterError("kind", kind, "must be one of " + ", ".join(map(repr, KINDS)))
+    return BUILDERS[kind](**p)

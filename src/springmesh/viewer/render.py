@@ -18,25 +18,11 @@ import numpy as np
 
 from springmesh.errors import ParameterError
 from springmesh.io import atomic_write_bytes, height_colors
+from springmesh.rotations import quat_to_matrix
 
 BACKGROUND = (0.96, 0.96, 0.97)
 GROUND = np.array([0.80, 0.80, 0.78])
 LIGHT = np.array([0.3, -0.4, 0.87]) / np.linalg.norm([0.3, -0.4, 0.87])
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """(K, 4) unit quaternions (w, x, y, z) to (K, 3, 3) rotation matrices."""
-    q = np.asarray(q, dtype=float).reshape(-1, 4)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=1,
-    )
 
 
 _CUBE_QUADS = np.array(  # corner indices (bit 0: x, bit 1: y, bit 2: z) of the 6 faces

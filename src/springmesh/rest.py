@@ -1,7 +1,6 @@
-"""What every engine adapter provides, and engine-independent run control.
+"""Run control above the engines: rest detection and the NaN/explosion guard.
 
-An adapter turns a :class:`~springmesh.scene.Scene` into a running simulation whose state
-comes out as numpy arrays in topology order. Everything here works on any adapter.
+Works on any :class:`~springmesh.engines.Simulation`, through its state snapshots only.
 """
 
 from __future__ import annotations
@@ -10,46 +9,13 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from springmesh import measure
-from springmesh.errors import SimulationError, check_positive
+from springmesh.engines.protocol import Simulation, State
+from springmesh.errors import ParameterError, SimulationError, check_positive
 from springmesh.scene import Scene
-
-
-@runtime_checkable
-class Simulation(Protocol):
-    """A running simulation of one scene."""
-
-    scene: Scene
-    engine: str
-
-    @property
-    def time(self) -> float:
-        """Simulated time [s]."""
-
-    def step(self, n: int = 1) -> None:
-        """Advance n fixed steps of scene.dt."""
-
-    def node_positions(self) -> np.ndarray:
-        """(N, 3) node centres [m], topology order."""
-
-    def node_velocities(self) -> np.ndarray:
-        """(N, 3) node linear velocities [m/s]."""
-
-    def object_poses(self) -> np.ndarray:
-        """(K, 7) object poses: position (3) then quaternion (w, x, y, z)."""
-
-    def object_velocities(self) -> np.ndarray:
-        """(K, 3) object linear velocities [m/s]."""
-
-    def contact_forces(self) -> np.ndarray:
-        """(K, 3) net contact force on each object over the last step [N]."""
-
-    def set_node_forces(self, forces: np.ndarray | None) -> None:
-        """External forces (N, 3) [N] on the nodes at every step until changed; None: none."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,8 +33,8 @@ class RestCriterion:
         check_positive("hold", self.hold, allow_zero=True)
         check_positive("max_time", self.max_time)
         check_positive("explode_speed", self.explode_speed)
-        if int(self.check_every) < 1:
-            raise ValueError("check_every must be >= 1")
+        if isinstance(self.check_every, bool) or int(self.check_every) < 1:
+            raise ParameterError("check_every", self.check_every, "must be an integer >= 1")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,35 +52,35 @@ class RunResult:
 
 
 def check_state(sim: Simulation, explode_speed: float = 1e3) -> float:
-    """Largest free-node or object speed the engine reports; raises SimulationError on NaN
-    or on a speed above ``explode_speed``."""
-    fixed = sim.scene.fixed
-    pos = sim.node_positions()
-    vel = np.concatenate([sim.node_velocities()[~fixed], sim.object_velocities()])
+    """Largest free-node or object speed of ``sim``; raises SimulationError on NaN or on a
+    speed above ``explode_speed``."""
+    s = sim.state()
+    vel = np.concatenate([s.node_velocities[~s.node_pinned], s.object_velocities[:, :3]])
     speed = measure.max_speed(vel)
-    if not (np.isfinite(pos).all() and math.isfinite(speed)) or speed > explode_speed:
+    if not (np.isfinite(s.node_positions).all() and math.isfinite(speed)) or (
+        speed > explode_speed
+    ):
         raise SimulationError(
-            f"the simulation blew up at t={sim.time:.3f} s (max speed {speed:.3g} m/s): "
+            f"the simulation blew up at t={s.time:.3f} s (max speed {speed:.3g} m/s): "
             + stability_hint(sim.scene)
         )
     return speed
 
 
-def _points(sim: Simulation) -> np.ndarray:
+def _points(s: State) -> np.ndarray:
     """Free-node and object centres: what must stop moving for the scene to be at rest."""
-    return np.concatenate([sim.node_positions()[~sim.scene.fixed], sim.object_poses()[:, :3]])
+    return np.concatenate([s.node_positions[~s.node_pinned], s.object_poses[:, :3]])
 
 
 def stability_hint(scene: Scene) -> str:
     """Name the likely cause of numerical trouble: the step against the fastest spring."""
     k, _ = scene.material.link_coefficients(scene.topology)
-    omega_dt = scene.dt * math.sqrt(
-        float(k.max(initial=scene.material.k)) / scene.material.node_mass
-    )
+    k_max = float(k.max(initial=scene.material.k))
+    omega_dt = scene.dt * math.sqrt(k_max / scene.material.node_mass)
     return (
-        f"dt*sqrt(k_max/m) = {omega_dt:.2f} (dt={scene.dt} s, k_max={k.max():.3g} N/m, "
+        f"dt*sqrt(k_max/m) = {omega_dt:.2f} (dt={scene.dt} s, k_max={k_max:.3g} N/m, "
         f"m={scene.material.node_mass} kg); above ~1 the step is too large for k/m: "
-        "lower dt or k, raise node_mass, or use the accurate profile"
+        "lower dt or k, raise node_mass, or use a more accurate engine or profile"
     )
 
 
@@ -130,8 +96,9 @@ def run_until_rest(
     calm_since: float | None = None
     check_state(sim, c.explode_speed)
     # Rest is judged on how far things move between checks, not on reported velocities:
-    # TGS reports a residual velocity (about g*dt/2) for a body resting on springs.
-    before, t_before = _points(sim), sim.time
+    # PhysX's TGS reports a residual velocity (about g*dt/2) for a body resting on springs.
+    s = sim.state()
+    before, t_before = _points(s), s.time
     speed = float("inf")
     settled, reason = False, ""
     while True:
@@ -140,16 +107,17 @@ def run_until_rest(
             break
         sim.step(c.check_every)
         check_state(sim, c.explode_speed)
-        now = _points(sim)
-        speed = measure.max_speed((now - before) / (sim.time - t_before))
-        before, t_before = now, sim.time
+        s = sim.state()
+        now = _points(s)
+        speed = measure.max_speed((now - before) / (s.time - t_before))
+        before, t_before = now, s.time
         why = stop(sim) if stop is not None else None
         if why:
             reason = why
             break
         if speed < c.speed:
-            calm_since = sim.time if calm_since is None else calm_since
-            if sim.time - calm_since >= c.hold - 1e-9:
+            calm_since = s.time if calm_since is None else calm_since
+            if s.time - calm_since >= c.hold - 1e-9:
                 settled, reason = True, "settled"
                 break
         else:

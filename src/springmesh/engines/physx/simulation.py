@@ -13,45 +13,23 @@
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import warnings
 
 import numpy as np
 
-from springmesh.errors import ParameterError, check_choice, check_positive
-from springmesh.scene import Box, Scene, Sphere
+from springmesh.engines.physx import PROFILES, Options
+from springmesh.engines.protocol import State
+from springmesh.errors import ParameterError, check_index, check_positive
+from springmesh.scene import Box, RigidObject, Scene, Sphere, place_above
 
-warnings.filterwarnings("ignore", message="Failed to find system libvulkan")
-
-import sapien  # noqa: E402
-import sapien.physx as px  # noqa: E402
+with warnings.catch_warnings():  # SAPIEN's renderer looks for Vulkan; physics needs none
+    warnings.filterwarnings("ignore", message="Failed to find system libvulkan")
+    import sapien
+    import sapien.physx as px
 
 NODE_GROUPS = [1, 2, 0, 0]  # collide iff (A0 & B1) | (A1 & B0): nodes never meet nodes
 OTHER_GROUPS = [3, 3, 0, 0]
-
-
-@dataclasses.dataclass(frozen=True)
-class EngineProfile:
-    """PhysX solver settings. Bodies and shapes get them one by one; the scene at creation."""
-
-    name: str
-    tgs: bool  # TGS solver (else PGS)
-    position_iterations: int
-    velocity_iterations: int
-    contact_offset: float  # [m]
-    sleep_threshold: float  # mass-normalised kinetic energy below which a body sleeps
-    bounce_threshold: float  # [m/s], relative speed below which contacts do not bounce
-    max_depenetration_velocity: float  # [m/s]
-    max_angular_velocity: float  # [rad/s]
-
-
-PROFILES = {
-    # The original project's Unity settings (../shared/reference/unity-original.md).
-    "unity": EngineProfile("unity", False, 6, 1, 0.01, 0.005, 2.0, 10.0, 7.0),
-    # More accurate: TGS, more iterations, no sleeping, no angular speed cap.
-    "accurate": EngineProfile("accurate", True, 32, 4, 0.01, 0.0, 2.0, 10.0, 100.0),
-}
 
 
 _ZERO3 = np.zeros(3)
@@ -66,12 +44,13 @@ class PhysxSimulation:
 
     engine = "physx"
 
-    def __init__(self, scene: Scene, profile: str = "unity") -> None:
-        check_choice("profile", profile, tuple(PROFILES))
+    def __init__(self, scene: Scene, options: Options | None = None) -> None:
         self.scene = scene
-        self.profile = PROFILES[profile]
-        prof = self.profile
+        self.options = options or Options()
+        self.profile = prof = PROFILES[self.options.profile]
         top, mat = scene.topology, scene.material
+        # SAPIEN keeps the scene configuration process-wide and reads it when a system is
+        # made: set it right before, for this simulation.
         px.set_scene_config(
             gravity=np.array([0.0, 0.0, -scene.gravity], np.float32),
             bounce_threshold=prof.bounce_threshold,
@@ -81,11 +60,13 @@ class PhysxSimulation:
         self.system.timestep = scene.dt
         self._scene = sapien.Scene([self.system])  # keep: its __del__ clears every entity
         self._steps = 0
-        self._state_cache: np.ndarray | None = None  # pack() of the current step
+        self._state_cache: State | None = None  # the state of the current step
         self._node_forces: tuple[np.ndarray, np.ndarray] | None = None  # (indices, forces)
         self.kinematics: list[px.PhysxRigidDynamicComponent] = []  # run-time pads
+        self._added: list[RigidObject] = []  # objects dropped in at run time
 
         fixed = scene.fixed
+        self._pinned = fixed.copy()  # kinematic nodes now: fixed, plus run-time pins
         radius = mat.radius(top)
         node_mat = px.PhysxMaterial(mat.friction, mat.friction, mat.bounciness)
         with_collider = np.ones(top.n_nodes, bool) if mat.colliders == "all" else top.layer == 0
@@ -116,7 +97,9 @@ class PhysxSimulation:
             self.nodes.append(body)
 
         self.joints = self._add_links()
-        self.objects = [self._add_object(i) for i in range(len(scene.objects))]
+        self.bodies = [
+            self._add_object(o, scene.object_position(i)) for i, o in enumerate(scene.objects)
+        ]
         if scene.ground is not None:
             self._add_ground()
         self._rows = self._pack_rows()
@@ -180,8 +163,7 @@ class PhysxSimulation:
             joints.append(j)
         return joints
 
-    def _add_object(self, i: int) -> px.PhysxRigidDynamicComponent:
-        o = self.scene.objects[i]
+    def _add_object(self, o: RigidObject, position: np.ndarray) -> px.PhysxRigidDynamicComponent:
         m = px.PhysxMaterial(o.friction, o.friction, o.bounciness)
         body = px.PhysxRigidDynamicComponent()
         if isinstance(o, Box):
@@ -201,7 +183,7 @@ class PhysxSimulation:
         entity = sapien.Entity()
         entity.name = o.name
         entity.add_component(body)
-        entity.set_pose(sapien.Pose(self.scene.object_position(i), list(o.quaternion)))
+        entity.set_pose(sapien.Pose(np.asarray(position, float), list(o.quaternion)))
         self._scene.add_entity(entity)
         return body
 
@@ -222,10 +204,14 @@ class PhysxSimulation:
         """Rows of system.pack() for nodes then objects (pack follows an internal order)."""
         # SAPIEN hands back the same Python wrapper for a component, so identity matches.
         order = {id(c): r for r, c in enumerate(self.system.get_rigid_dynamic_components())}
-        rows = [order[id(b)] for b in (*self.nodes, *self.objects)]
+        rows = [order[id(b)] for b in (*self.nodes, *self.bodies)]
         return np.asarray(rows, dtype=np.int64)
 
     # -- running ----------------------------------------------------------------------------
+    @property
+    def objects(self) -> tuple[RigidObject, ...]:
+        return (*self.scene.objects, *self._added)
+
     @property
     def time(self) -> float:
         return self._steps * self.scene.dt
@@ -234,7 +220,8 @@ class PhysxSimulation:
         forces = self._node_forces
         for _ in range(int(n)):
             if forces is not None:
-                # PhysX clears applied forces after each step: apply them again every step.
+                # PhysX clears applied forces after each step, and SAPIEN's CPU system has no
+                # batched call: one call per forced node and step is forced on us.
                 for i in forces[0]:
                     self.nodes[i].add_force_torque(forces[1][i], _ZERO3)
             self.system.step()
@@ -247,7 +234,7 @@ class PhysxSimulation:
         if forces is None:
             self._node_forces = None
             return
-        f = np.asarray(forces, dtype=float)
+        f = np.array(forces, dtype=float)
         if f.shape != (len(self.nodes), 3) or not np.isfinite(f).all():
             raise ParameterError("forces", f"array of shape {f.shape}", "must be finite (N, 3)")
         on = np.flatnonzero(np.abs(f).sum(axis=1) > 0)
@@ -255,33 +242,35 @@ class PhysxSimulation:
             self.nodes[i].wake_up()
         self._node_forces = (on, f)
 
-    def _state(self) -> np.ndarray:
+    def node_forces(self) -> np.ndarray:
+        if self._node_forces is None:
+            return np.zeros((len(self.nodes), 3))
+        return self._node_forces[1].copy()
+
+    def state(self) -> State:
         cache = self._state_cache
         if cache is None:
             raw = np.frombuffer(self.system.pack(), np.float32).reshape(-1, 13)
-            cache = raw[self._rows].astype(np.float64)
+            s = raw[self._rows].astype(np.float64)
+            n = len(self.nodes)
+            obj = s[n:]
+            cache = State(
+                time=self.time,
+                node_positions=s[:n, 4:7],
+                node_velocities=s[:n, 7:10],
+                node_pinned=self._pinned,
+                object_poses=np.concatenate([obj[:, 4:7], obj[:, 0:4]], axis=1),
+                object_velocities=obj[:, 7:13],
+            )
             self._state_cache = cache
         return cache
 
-    def node_positions(self) -> np.ndarray:
-        return self._state()[: len(self.nodes), 4:7].copy()
-
-    def node_velocities(self) -> np.ndarray:
-        return self._state()[: len(self.nodes), 7:10].copy()
-
-    def object_poses(self) -> np.ndarray:
-        s = self._state()[len(self.nodes) :]
-        return np.concatenate([s[:, 4:7], s[:, 0:4]], axis=1)
-
-    def object_velocities(self) -> np.ndarray:
-        return self._state()[len(self.nodes) :, 7:10].copy()
-
     def contact_forces(self) -> np.ndarray:
         """(K, 3) net contact force on each object during the last step [N]."""
-        out = np.zeros((len(self.objects), 3))
-        if not self.objects:
+        out = np.zeros((len(self.bodies), 3))
+        if not self.bodies:
             return out
-        index = {id(o): i for i, o in enumerate(self.objects)}
+        index = {id(o): i for i, o in enumerate(self.bodies)}
         for contact in self.system.get_contacts():
             b0, b1 = contact.bodies
             for body, sign in ((b0, 1.0), (b1, -1.0)):
@@ -292,7 +281,7 @@ class PhysxSimulation:
                     out[i] += sign * np.asarray(imp) / self.scene.dt
         return out
 
-    # -- run-time changes (viewer, gripper): added after build, never part of the Scene -----
+    # -- capabilities: run-time edits and kinematic bodies (never part of the Scene) -----------
     def add_kinematic_box(
         self,
         half_size: np.ndarray | tuple[float, float, float],
@@ -375,60 +364,49 @@ class PhysxSimulation:
         return {id(b): i for i, b in enumerate(self.nodes)}
 
     def add_object(
-        self, obj: Box | Sphere, position: tuple[float, float, float] | None = None
+        self, obj: RigidObject, position: tuple[float, float, float] | None = None
     ) -> int:
-        """Drop a new rigid object into the running scene (at ``position``, or centred just
-        above the mesh's current top); the scene is replaced by one that lists it."""
+        """Drop a new rigid object into the running simulation (at ``position``, or placed
+        above the mesh and the objects as they are now); ``scene`` stays as it was built."""
         if not isinstance(obj, (Box, Sphere)):
             raise ParameterError("object", obj, "must be a Box or a Sphere")
+        s = self.state()
         if position is None:
-            p = self.node_positions()
+            tops = [p[2] + o.half_height for p, o in zip(s.object_poses, self.objects, strict=True)]
             r = self.scene.material.radius(self.scene.topology)
-            centre = (p.max(axis=0) + p.min(axis=0)) / 2
-            z = p[:, 2].max() + r + obj.half_height + self.scene.drop_gap
-            if len(self.objects):
-                z = max(z, self.object_poses()[:, 2].max() + 2 * obj.half_height + 0.05)
-            position = (float(centre[0]), float(centre[1]), float(z))
-        obj = dataclasses.replace(obj, position=tuple(map(float, position)))
-        self.scene = dataclasses.replace(self.scene, objects=(*self.scene.objects, obj))
-        self.objects.append(self._add_object(len(self.scene.objects) - 1))
+            at = place_above(s.node_positions, r, obj, max(tops, default=None), self.scene.drop_gap)
+        else:
+            at = np.asarray(position, dtype=float)
+            if at.shape != (3,) or not np.isfinite(at).all():
+                raise ParameterError("position", position, "must be three finite numbers")
+        self._added.append(obj)
+        self.bodies.append(self._add_object(obj, at))
         self._rows = self._pack_rows()
         self._state_cache = None
-        return len(self.objects) - 1
+        return len(self.bodies) - 1
 
     def set_node_pinned(self, index: int, pinned: bool) -> None:
         """Pin (kinematic, held where it is) or release a node at run time."""
-        check_node_index(index, len(self.nodes))
+        check_index("node", index, len(self.nodes))
         body = self.nodes[index]
         if not pinned and self.scene.fixed[index]:
             raise ParameterError("node", index, "is fixed by the material and cannot be released")
-        if body.kinematic == bool(pinned):
+        if self._pinned[index] == bool(pinned):
             return
-        if pinned:
-            body.kinematic = True
-        else:
-            body.kinematic = False
+        body.kinematic = bool(pinned)
+        if not pinned:
             body.wake_up()
+        self._pinned[index] = bool(pinned)
         self._state_cache = None
-
-    def node_pinned(self) -> np.ndarray:
-        """(N,) bool: nodes that are kinematic now (material-fixed or pinned at run time)."""
-        return np.fromiter((b.kinematic for b in self.nodes), bool, len(self.nodes))
 
     def move_pinned_node(
         self, index: int, position: np.ndarray | tuple[float, float, float]
     ) -> None:
         """Drag a pinned node: it reaches ``position`` over the next step."""
-        check_node_index(index, len(self.nodes))
-        if not self.nodes[index].kinematic:
+        check_index("node", index, len(self.nodes))
+        if not self._pinned[index]:
             raise ParameterError("node", index, "must be pinned before it can be dragged")
         p = np.asarray(position, dtype=float)
         if p.shape != (3,) or not np.isfinite(p).all():
             raise ParameterError("position", position, "must be three finite numbers")
         self.nodes[index].kinematic_target = sapien.Pose(p)
-
-
-def check_node_index(index: int, n: int) -> int:
-    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
-        raise ParameterError("node", index, f"must be a node index in 0..{n - 1}")
-    return int(index)

@@ -1,0 +1,52 @@
+"""The springmesh command line. User errors print one line on stderr and exit with code 2.
+
+One module per group of commands; the options that several commands share are defined once
+in ``options``.
+"""
+
+import sys
+
+import typer
+
+from springmesh.errors import SpringmeshError
+
+app = typer.Typer(
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    help="springmesh: deformable Mass-Spring-Damper materials on native physics engines.",
+)
+
+
+def _register() -> None:
+    from springmesh.cli import grasp, run, topology, view
+
+    for module in (topology, run, view, grasp):
+        module.register(app)
+
+
+_register()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the app, turning user errors into one line and exit code 2."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    try:
+        rv = app(args=args or ["--help"], standalone_mode=False, prog_name="springmesh")
+        return rv if isinstance(rv, int) else 0
+    except SpringmeshError as e:
+        typer.echo(f"springmesh: error: {e}", err=True)
+        return 2
+    except typer.Exit as e:
+        return e.exit_code
+    except typer.Abort:
+        typer.echo("springmesh: aborted", err=True)
+        return 130
+    except typer.TyperException as e:  # usage errors: unknown option, bad value, missing ...
+        msg = " ".join(e.format_message().split())
+        typer.echo(f"springmesh: error: {msg}", err=True)
+        return 2
+
+
+def entry() -> None:
+    sys.exit(main())

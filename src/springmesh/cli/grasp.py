@@ -1,0 +1,66 @@
+"""The scripted grasp, headless: springmesh grasp."""
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from springmesh.cli.options import checked_engine_options, engine_options
+from springmesh.cli.output import emit
+from springmesh.errors import ParameterError, check_positive
+from springmesh.gripper import GRIPPERS
+
+
+@engine_options()
+def grasp(
+    engine: str,
+    engine_opts: dict[str, Any],
+    gripper: Annotated[str, typer.Option(help="Gripper: " + ", ".join(GRIPPERS) + ".")] = (
+        GRIPPERS[0]
+    ),
+    lift: Annotated[float, typer.Option(help="Commanded lift of the hand [m].")] = 0.10,
+    finger_speed: Annotated[
+        float | None,
+        typer.Option(help="Finger speed [m/s] (default: the gripper's maximum)."),
+    ] = None,
+    cells: Annotated[tuple[int, int], typer.Option(help="Cloth cells per side.")] = (10, 10),
+    size: Annotated[tuple[float, float], typer.Option(help="Cloth size [m].")] = (0.5, 0.5),
+    k: Annotated[float, typer.Option(help="Cloth link stiffness [N/m].")] = 50.0,
+    video: Annotated[Path | None, typer.Option(help="Write the sequence to this MP4.")] = None,
+    fps: Annotated[float, typer.Option(help="Video frames per second.")] = 25.0,
+    width: Annotated[int, typer.Option(help="Video width (px).")] = 640,
+    height: Annotated[int, typer.Option(help="Video height (px).")] = 480,
+    out: Annotated[Path | None, typer.Option(help="Write the JSON summary here.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="JSON summary on stdout.")] = False,
+) -> None:
+    """Run the scripted grasp headless: open, approach, close on a cloth corner, lift and
+    rotate, open, retreat. The cloth is held by contact and friction only; the engine needs
+    kinematic bodies (see `springmesh engines`)."""
+    import json
+
+    from springmesh.gripper import cloth_scene, preset, start_grasp
+    from springmesh.io import atomic_write_text
+
+    spec = preset(gripper)
+    check_positive("lift", lift)
+    if video is not None and video.suffix.lower() != ".mp4":
+        raise ParameterError("video", str(video), "must end in .mp4")
+    opts = checked_engine_options(engine, engine_opts)
+    run = start_grasp(spec, lift, finger_speed, engine, opts, scene=cloth_scene(cells, size, k=k))
+    if video is None:
+        result = run.run()
+    else:
+        from springmesh.viewer.capture import record_grasp
+
+        result = record_grasp(run, video, fps, width, height)
+    data: dict[str, Any] = {**result.to_dict(), "engine": engine, "options": opts}
+    if video is not None:
+        data["video"] = str(video)
+    if out is not None:
+        atomic_write_text(out, json.dumps(data, indent=2))
+        data["out"] = str(out)
+    emit(data, as_json, f"grasp ({spec.name})")
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(grasp)

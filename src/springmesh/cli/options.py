@@ -1,0 +1,167 @@
+"""Options shared by several commands, each defined once.
+
+A command takes a group of options by a decorator that adds them to its signature and
+hands the command what they describe: ``topology_options`` -> ``topology`` (a Topology),
+``material_options`` -> ``material`` (a Material), ``engine_options`` -> ``engine`` and
+``engine_opts`` (typed options of that engine).
+"""
+
+import functools
+import inspect
+import json
+from collections.abc import Callable
+from enum import StrEnum
+from typing import Annotated, Any
+
+import typer
+
+from springmesh import topology as tp
+from springmesh.engines import DEFAULT_ENGINE, ENGINES, make_options
+from springmesh.errors import ParameterError
+from springmesh.material import COLLIDERS, FIXED, JOINTS, SPRING_MODELS
+
+
+class Kind(StrEnum):
+    grid = "grid"
+    beehive = "beehive"
+    multilayer = "multilayer"
+
+
+KindArg = Annotated[Kind, typer.Argument(help="Topology: grid, beehive or multilayer.")]
+JsonOut = Annotated[bool, typer.Option("--json", help="Machine-readable JSON on stdout.")]
+
+
+def _opt(help_text: str, *decls: str) -> Any:
+    return typer.Option(*decls, help=help_text)
+
+
+# name, type, default, help. Help is plain text (the app has no rich markup): units stay.
+TOPOLOGY_OPTIONS: list[tuple[str, Any, Any, str]] = [
+    ("cells", tuple[int, int] | None, None, "Cells per side, x y (nodes per side = cells+1)."),
+    ("size", tuple[float, float] | None, None, "Base B and height H [m]."),
+    ("spacing", float | None, None, "Node spacing S [m] (default 1)."),
+    ("connectivity", int, 8, "Grid connectivity: 4 or 8."),
+    ("layout", str, "paper", "Beehive layout: paper or area."),
+    ("layers", int, 2, "Multilayer: layer count L."),
+    ("separation", float | None, None, "Multilayer: separation D [m]."),
+    ("interlayer", str | None, None, "Multilayer: vertical, vertical+4, vertical+8, vertical+6."),
+    ("base", str, "grid", "Multilayer: layers are grid or beehive."),
+    ("diagonal_factor", float, tp.lattice.SQRT2, "Stiffness factor of grid diagonals."),
+]
+
+MATERIAL_OPTIONS: list[tuple[str, Any, Any, str]] = [
+    ("joint", str, "spring", "Joint: " + ", ".join(JOINTS) + "."),
+    ("spring_model", str, "unity", "Spring Joint semantics: " + ", ".join(SPRING_MODELS) + "."),
+    ("k", float, 10.0, "Link stiffness [N/m]."),
+    ("c", float, 1.0, "Link damping [N s/m]."),
+    ("node_mass", float, 0.01, "Node mass [kg]."),
+    ("radius", float | None, None, "Node collider radius [m] (default: the spacing)."),
+    ("friction", float, 0.6, "Node friction."),
+    ("node_gravity", bool, False, "Gravity on the nodes."),
+    ("fixed", str, "perimeter", "Fixed nodes: " + ", ".join(FIXED) + "."),
+    ("freeze_rotation", bool, False, "Lock free nodes' rotation."),
+    ("colliders", str, "all", "Node colliders on " + " or ".join(COLLIDERS) + " layers."),
+    ("material", list[str] | None, None, "Any other material parameter, KEY=VALUE (repeat)."),
+]
+# Command-line names that differ from the Material's field names.
+_MATERIAL_FIELD = {"radius": "collider_radius"}
+
+ENGINE_OPTIONS: list[tuple[str, Any, Any, str]] = [
+    ("engine", str, DEFAULT_ENGINE, "Engine: " + ", ".join(ENGINES) + " (springmesh engines)."),
+    ("profile", str | None, None, "Engine profile, a shorthand for --engine-option profile=..."),
+    ("engine_option", list[str] | None, None, "An engine option, KEY=VALUE (repeat)."),
+]
+
+
+def parse_assignments(name: str, items: list[str]) -> dict[str, Any]:
+    """``key=value`` strings to a dict, values parsed as JSON where they can be."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ParameterError(name, item, "must be KEY=VALUE")
+        try:
+            out[key.replace("-", "_")] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key.replace("-", "_")] = raw
+    return out
+
+
+def _with_options(
+    options: list[tuple[str, Any, Any, str]],
+    make: Callable[[dict[str, Any]], dict[str, Any]],
+    defaults: dict[str, Any],
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """A decorator adding ``options`` to a command's signature; ``make`` turns their values
+    into the keyword arguments the command receives."""
+    unknown = set(defaults) - {name for name, *_ in options}
+    if unknown:
+        raise TypeError(f"unknown option defaults: {sorted(unknown)}")
+
+    def decorate(fn: Callable[..., Any]) -> Callable[..., Any]:
+        sig = inspect.signature(fn, eval_str=True)
+        produced = set(make({n: defaults.get(n, d) for n, _, d, _ in options}))
+        kept = [p for p in sig.parameters.values() if p.name not in produced]
+        added = [
+            inspect.Parameter(
+                name,
+                inspect.Parameter.KEYWORD_ONLY,
+                default=defaults.get(name, default),
+                annotation=Annotated[typ, _opt(help_text)],
+            )
+            for name, typ, default, help_text in options
+        ]
+
+        @functools.wraps(fn)
+        def command(**kwargs: Any) -> Any:
+            values = {name: kwargs.pop(name) for name, *_ in options}
+            return fn(**kwargs, **make(values))
+
+        command.__signature__ = sig.replace(parameters=kept + added)  # type: ignore[attr-defined]
+        return command
+
+    return decorate
+
+
+def _topology(v: dict[str, Any]) -> dict[str, Any]:
+    return {"topology_params": v}
+
+
+def topology_options(**defaults: Any):
+    """Adds the topology options; the command gets ``topology_params`` (build with
+    :func:`build_topology` and its ``kind`` argument)."""
+    return _with_options(TOPOLOGY_OPTIONS, _topology, defaults)
+
+
+def build_topology(kind: Kind | str, params: dict[str, Any]) -> tp.Topology:
+    return tp.build(str(kind), **params)
+
+
+def _material(v: dict[str, Any]) -> dict[str, Any]:
+    params = {_MATERIAL_FIELD.get(k, k): x for k, x in v.items() if k != "material"}
+    params.update(parse_assignments("--material", v["material"] or []))
+    return {"material": params}
+
+
+def material_options(**defaults: Any):
+    """Adds the material options; the command gets ``material``: the Material's parameters
+    (make it with ``Material().replace(**material)``, where a bad value names itself)."""
+    return _with_options(MATERIAL_OPTIONS, _material, defaults)
+
+
+def _engine(v: dict[str, Any]) -> dict[str, Any]:
+    opts = parse_assignments("--engine-option", v["engine_option"] or [])
+    if v["profile"] is not None:
+        opts["profile"] = v["profile"]
+    return {"engine": v["engine"], "engine_opts": opts}
+
+
+def engine_options(**defaults: Any):
+    """Adds --engine, --profile and --engine-option; the command gets ``engine`` and
+    ``engine_opts`` (a dict, checked by :func:`checked_engine_options`)."""
+    return _with_options(ENGINE_OPTIONS, _engine, defaults)
+
+
+def checked_engine_options(engine: str, opts: dict[str, Any]) -> dict[str, Any]:
+    """The engine's full typed options as a dict; raises ParameterError naming a bad one."""
+    return make_options(engine, opts).to_dict()

@@ -1,0 +1,40 @@
+"""Printing results: JSON for machines, a rich table for people."""
+
+import json
+from typing import Any
+
+import typer
+
+
+def emit(data: dict[str, Any] | list, as_json: bool, title: str = "") -> None:
+    """Print ``data`` as JSON or as a readable table."""
+    if as_json:
+        typer.echo(json.dumps(data, indent=2))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    if isinstance(data, dict):  # one record reads better vertically
+        table = Table(title=title or None, show_header=False)
+        table.add_column("quantity")
+        table.add_column("value")
+        for k, v in data.items():
+            table.add_row(k, _fmt(v))
+    else:
+        table = Table(title=title or None)
+        keys = list(data[0]) if data else []
+        for k in keys:
+            table.add_column(k)
+        for r in data:
+            table.add_row(*(_fmt(r[k]) for k in keys))
+    Console().print(table)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, dict):
+        return ", ".join(f"{k}={_fmt(x)}" for k, x in v.items())
+    if isinstance(v, list):
+        return ", ".join(_fmt(x) for x in v)
+    return str(v)

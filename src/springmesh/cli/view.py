@@ -1,0 +1,97 @@
+"""The viewer's command: springmesh view."""
+
+import contextlib
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from springmesh.cli.options import (
+    Kind,
+    KindArg,
+    checked_engine_options,
+    engine_options,
+    material_options,
+)
+from springmesh.errors import ParameterError, check_int, check_positive
+from springmesh.gripper import GRIPPERS
+from springmesh.viewer.config import DEFAULT_MATERIAL
+
+
+@material_options(joint=DEFAULT_MATERIAL.joint)
+@engine_options()
+def view(
+    material: dict[str, Any],
+    engine: str,
+    engine_opts: dict[str, Any],
+    kind: KindArg = Kind.grid,
+    host: Annotated[str, typer.Option(help="Interface to serve on.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="Port (the next free one if taken; 0: any).")] = 8080,
+    cells: Annotated[tuple[int, int], typer.Option(help="Cells per side, x y.")] = (20, 20),
+    size: Annotated[tuple[float, float] | None, typer.Option(help="Base B and height H [m].")] = (
+        20.0,
+        20.0,
+    ),
+    spacing: Annotated[float | None, typer.Option(help="Node spacing [m].")] = None,
+    layers: Annotated[int, typer.Option(help="Multilayer: layer count.")] = 2,
+    cube_mass: Annotated[float, typer.Option(help="Cube dropped at start [kg]; 0: none.")] = 10.0,
+    cube_edge: Annotated[float, typer.Option(help="Its edge [m].")] = 4.0,
+    grasp: Annotated[
+        str | None,
+        typer.Option(help="Start with the grasp demo of this gripper: " + ", ".join(GRIPPERS)),
+    ] = None,
+    lite: Annotated[
+        bool, typer.Option(help="No environment map or shadows: for browsers without a GPU.")
+    ] = False,
+    duration: Annotated[
+        float | None, typer.Option(help="Stop after this many wall-clock seconds.")
+    ] = None,
+    steps: Annotated[int | None, typer.Option(help="Stop after this many simulated steps.")] = None,
+    screenshot: Annotated[
+        Path | None, typer.Option(help="On exit, write the last frame to this PNG.")
+    ] = None,
+    record: Annotated[
+        Path | None, typer.Option(help="Record frames to this MP4 while running.")
+    ] = None,
+) -> None:
+    """Serve the live viewer in the browser: the simulation runs at the material's fixed step."""
+    from springmesh.gripper import preset
+    from springmesh.viewer.app import ViewerApp
+    from springmesh.viewer.config import ViewerConfig
+
+    if duration is not None:
+        check_positive("duration", duration)
+    if steps is not None:
+        check_int("steps", steps, 1)
+    if not 0 <= port <= 65535:
+        raise ParameterError("port", port, "must be in 0..65535")
+    if grasp is not None:
+        preset(grasp)  # refused before the server starts
+    config = ViewerConfig(
+        kind=str(kind), cells=cells, size=size, spacing=spacing, layers=layers,
+        material=DEFAULT_MATERIAL.replace(**material), cube_mass=cube_mass, cube_edge=cube_edge,
+        engine=engine, options=checked_engine_options(engine, engine_opts),
+    )  # fmt: skip
+    app = ViewerApp(config, host=host, port=port, lite=lite)  # a bad value raises here
+    try:
+        if grasp is not None:
+            app.start_grasp(grasp, 0.10)
+        if record is not None:
+            app.set_recording(True, record)
+        typer.echo(f"springmesh viewer: {app.url}  (serving on {host}; Ctrl-C to stop)")
+        with contextlib.suppress(KeyboardInterrupt):
+            stats = app.run(duration=duration, steps=steps)
+            typer.echo(
+                f"simulated {stats['sim_time']:.2f} s in {stats['wall_time']:.2f} s "
+                f"(real-time factor {stats['real_time_factor']:.2f})"
+            )
+        if screenshot is not None:
+            typer.echo(f"screenshot: {app.screenshot(screenshot)}")
+        if record is not None:
+            typer.echo(f"video: {record}")
+    finally:
+        app.stop()
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(view)

@@ -1,0 +1,82 @@
+"""PhysX 5 through SAPIEN: the paper's model, nodes as rigid bodies and links as PhysX joints.
+
+This module is light (no SAPIEN import): options, what the engine realises, and ``create``,
+which imports the realization in ``simulation.py``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _dist_version
+
+from springmesh.engines.protocol import EngineOptions
+from springmesh.errors import check_choice
+from springmesh.scene import Scene
+
+SUMMARY = "PhysX 5 through SAPIEN: nodes as rigid bodies, links as distance or D6 joints"
+PACKAGE = "sapien"
+CAPABILITIES = ("runtime-edits", "kinematic-bodies")
+# Option sets that reports run side by side where an experiment compares solver settings.
+VARIANTS: tuple[dict, ...] = ({"profile": "unity"}, {"profile": "accurate"})
+
+
+@dataclasses.dataclass(frozen=True)
+class EngineProfile:
+    """PhysX solver settings. Bodies and shapes get them one by one; the scene at creation."""
+
+    name: str
+    tgs: bool  # TGS solver (else PGS)
+    position_iterations: int
+    velocity_iterations: int
+    contact_offset: float  # [m]
+    sleep_threshold: float  # mass-normalised kinetic energy below which a body sleeps
+    bounce_threshold: float  # [m/s], relative speed below which contacts do not bounce
+    max_depenetration_velocity: float  # [m/s]
+    max_angular_velocity: float  # [rad/s]
+
+
+PROFILES = {
+    # The original project's Unity settings (../shared/reference/unity-original.md).
+    "unity": EngineProfile("unity", False, 6, 1, 0.01, 0.005, 2.0, 10.0, 7.0),
+    # More accurate: TGS, more iterations, no sleeping, no angular speed cap.
+    "accurate": EngineProfile("accurate", True, 32, 4, 0.01, 0.0, 2.0, 10.0, 100.0),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Options(EngineOptions):
+    """PhysX options: the solver ``profile`` ("unity": the original's PGS 6/1 and sleeping;
+    "accurate": TGS 32/4, no sleeping)."""
+
+    profile: str = "unity"
+
+    def __post_init__(self) -> None:
+        check_choice("profile", self.profile, tuple(PROFILES))
+
+
+def version() -> str:
+    try:
+        return _dist_version(PACKAGE)
+    except PackageNotFoundError:  # pragma: no cover - only without the package
+        return "not installed"
+
+
+def settings(options: Options) -> str:
+    """What the options mean for the solver, in words (for reports)."""
+    p = PROFILES[options.profile]
+    s = (
+        f"{'TGS' if p.tgs else 'PGS'}, {p.position_iterations}/{p.velocity_iterations} "
+        f"iterations, sleep threshold {p.sleep_threshold:g}"
+    )
+    return s + (": the original project's settings" if options.profile == "unity" else "")
+
+
+def check_scene(scene: Scene, options: Options) -> None:
+    """PhysX realises every scene springmesh can describe today."""
+
+
+def create(scene: Scene, options: Options):
+    from springmesh.engines.physx.simulation import PhysxSimulation
+
+    return PhysxSimulation(scene, options)

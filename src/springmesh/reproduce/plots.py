@@ -1,0 +1,176 @@
+"""The PNG plots of reproduction.md, each written atomically; each function returns the
+file's name."""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from springmesh.io import atomic_write_bytes
+from springmesh.reproduce import paper
+from springmesh.reproduce.protocol import JOINTS
+from springmesh.reproduce.tables import LABEL, Index, index, load_means
+
+FIG4 = "fig4_tip_sag.png"
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, out: Path, name: str) -> str:
+    """Write the PNG atomically, close the figure; the file's name."""
+    plt = _pyplot()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    atomic_write_bytes(out / name, buf.getvalue())
+    plt.close(fig)
+    return name
+
+
+def _finish(fig, ax, out: Path, name: str, fontsize: int = 7) -> str:
+    """Grid, legend, write."""
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=fontsize)
+    return _save(fig, out, name)
+
+
+def vs_resolution(idx: Index, key: str, out: Path) -> str:
+    """``key`` (d_mean or k_eq) against the cells per side, one panel per joint set-up."""
+    plt = _pyplot()
+    ylabel, fname, paper_sj, paper_cj = {
+        "d_mean": ("D_mean [m]", "d_mean_vs_resolution.png", paper.TABLE2_D_MEAN,
+                   paper.TABLE4_D_MEAN),
+        "k_eq": ("K_eq [N/m]", "k_eq_vs_resolution.png", paper.TABLE2_K_EQ, paper.TABLE4_K_EQ),
+    }[key]  # fmt: skip
+    fig, axes = plt.subplots(1, len(JOINTS), figsize=(5 * len(JOINTS), 4), sharey=True)
+    for ax, joint in zip(axes, JOINTS, strict=True):
+        ref = paper_cj if joint == "cj" else paper_sj
+        for i, e in enumerate(paper.CUBE_EDGES):
+            pts = [
+                (c, idx[(joint, c, 10.0, e)].get(key))
+                for c in paper.RESOLUTIONS
+                if (joint, c, 10.0, e) in idx
+            ]
+            pts = [(c, v) for c, v in pts if v is not None]
+            color = f"C{i}"
+            if pts:
+                ax.plot(*zip(*pts, strict=True), "o-", color=color, label=f"ours, cube {e:g}")
+            ax.plot(
+                paper.RESOLUTIONS,
+                [ref[c][i] for c in paper.RESOLUTIONS],
+                "x--",
+                color=color,
+                alpha=0.6,
+                label=f"paper, cube {e:g}",
+            )
+        if key == "d_mean" and joint != "cj":
+            pts = [
+                (c, idx[(joint, c, 10.0, 4.0)].get("oracle_d_mean"))
+                for c in paper.RESOLUTIONS
+                if (joint, c, 10.0, 4.0) in idx
+            ]
+            if pts:
+                ax.plot(*zip(*pts, strict=True), "k:", label="oracle, cube 4")
+        ax.set_title(f"{LABEL[joint]}, 10 kg")
+        ax.set_xlabel("cells per side")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(ylabel)
+    axes[-1].legend(fontsize=7)
+    return _save(fig, out, fname)
+
+
+def k_eq_vs_load(idx: Index, out: Path) -> str:
+    """Mean K_eq against the cube mass, ours, the oracles' and the paper's."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for i, joint in enumerate(JOINTS):
+        pts = load_means(idx, joint, "k_eq")
+        if pts:
+            ax.plot(*zip(*pts, strict=True), "o-", color=f"C{i}", label=f"ours: {LABEL[joint]}")
+        pts = load_means(idx, joint, "oracle_k_eq") if joint != "cj" else []
+        if pts:
+            ax.plot(*zip(*pts, strict=True), ":", color=f"C{i}", label="  its oracle")
+    ax.plot(
+        paper.CUBE_MASSES,
+        [paper.TABLE3[m][2] for m in paper.CUBE_MASSES],
+        "x--",
+        color="k",
+        label="paper SJ (Table 3)",
+    )
+    ax.plot(
+        paper.CUBE_MASSES,
+        [paper.TABLE5[m][2] for m in paper.CUBE_MASSES],
+        "s--",
+        color="grey",
+        label="paper CJ (Table 5)",
+    )
+    ax.set_xlabel("cube mass [kg]")
+    ax.set_ylabel("mean K_eq [N/m]")
+    ax.set_yscale("log")
+    return _finish(fig, ax, out, "k_eq_vs_load.png")
+
+
+def deflection_profile(idx: Index, out: Path) -> str:
+    """The centre-line deflection of the largest 10 kg, 4 m case of each set-up."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for i, joint in enumerate(JOINTS):
+        cand = [r for (j, c, m, e), r in idx.items() if j == joint and m == 10.0 and e == 4.0]
+        if not cand:
+            continue
+        r = max(cand, key=lambda r: r["cells"])
+        ax.plot(
+            r["profile_x"],
+            r["profile_w"],
+            "-",
+            color=f"C{i}",
+            label=f"{LABEL[joint]}, {r['cells']} cells" + ("" if r["settled"] else " (n/s)"),
+        )
+        if r.get("oracle_profile_w"):
+            ax.plot(r["profile_x"], r["oracle_profile_w"], ":", color=f"C{i}", label="  oracle")
+    ax.invert_yaxis()
+    ax.set_xlabel("x along the centre line [m]")
+    ax.set_ylabel("deflection, down [m]")
+    ax.set_title("10 kg cube, edge 4 m")
+    return _finish(fig, ax, out, "deflection_profile.png")
+
+
+def fig4_tip_sag(f4: dict[str, Any], out: Path) -> str:
+    """Tip sag over time, Spring and Configurable Joint, for each engine run of Fig. 4."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for i, run in enumerate(f4["runs"]):
+        for joint, style in (("spring", "-"), ("configurable", "--")):
+            ax.plot(
+                run[joint]["t"],
+                run[joint]["tip_sag"],
+                style,
+                color=f"C{i}",
+                label=f"{joint}, {run['label']}",
+            )
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("tip sag [m]")
+    ax.set_title(f"Sheet held by one edge ({f4['size']:g} m, k = {f4['k']:g} N/m)")
+    return _finish(fig, ax, out, FIG4)
+
+
+def write(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: Path) -> list[str]:
+    """Every plot the rows and experiments allow; their file names."""
+    idx = index(rows)
+    made = [
+        vs_resolution(idx, "d_mean", out),
+        vs_resolution(idx, "k_eq", out),
+        k_eq_vs_load(idx, out),
+        deflection_profile(idx, out),
+    ]
+    if "fig4" in exps:
+        made.append(fig4_tip_sag(exps["fig4"], out))
+    return made

@@ -1,0 +1,157 @@
+"""Offscreen frames of a simulation (with its grasp, if one runs), screenshots and recordings.
+
+:func:`draw_frame` is the one drawing of a frame: the viewer's screenshots and recordings and
+``springmesh grasp --video`` (:func:`record_grasp`) all go through it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from springmesh.engines import Simulation
+from springmesh.gripper import GraspResult, GraspRun
+from springmesh.viewer.config import Show
+from springmesh.viewer.look import boxes, height_range, view_points
+from springmesh.viewer.render import FrameData, Renderer, VideoWriter, write_png
+
+RECORD_FPS = 25.0  # viewer recordings: frames per simulated second
+
+
+def fitted_renderer(
+    sim: Simulation, grasp: GraspRun | None = None, width: int = 640, height: int = 480
+) -> Renderer:
+    """A renderer whose camera frames the mesh (and the grasp's reach) and then stays put."""
+    r = Renderer(width, height)
+    r.fit(view_points(sim.state(), sim.scene, grasp))
+    return r
+
+
+def draw_frame(
+    renderer: Renderer, sim: Simulation, grasp: GraspRun | None = None, show: Show | None = None
+) -> np.ndarray:
+    """The simulation now, with its objects and the gripper of ``grasp``: (H, W, 3) uint8.
+    ``show``: what to draw besides the surface (default: the objects and the gripper)."""
+    show = show or Show()
+    state = sim.state()
+    scene = sim.scene
+    centres, quats, halves, colors = boxes(sim, state, grasp)
+    if not show.objects:
+        centres, quats, halves, colors = (a[:0] for a in (centres, quats, halves, colors))
+    caption = f"t = {state.time:5.2f} s"
+    if grasp is not None:
+        caption = f"{grasp.spec.name}  {caption}  {grasp.phase_name}"
+    return renderer.render(
+        FrameData(
+            state.node_positions, scene.topology.triangles,
+            links=scene.topology.links if show.links else None, show_nodes=show.nodes,
+            box_centres=centres, box_quats=quats, box_halves=halves, box_colors=colors,
+            ground=scene.ground.height if scene.ground is not None else None,
+            caption=caption, color_range=height_range(scene, grasp),
+        )
+    )  # fmt: skip
+
+
+class Recording:
+    """An MP4 of frames taken every 1/fps of simulated time: :meth:`offer` after each step."""
+
+    def __init__(self, path: str | os.PathLike, fps: float, start_time: float) -> None:
+        self.fps = float(fps)
+        self.writer = VideoWriter(path, self.fps)  # checks the name and the rate
+        self.next_time = float(start_time)
+
+    @property
+    def path(self) -> Path:
+        return self.writer.path
+
+    @property
+    def frames(self) -> int:
+        return self.writer.frames
+
+    def restart(self, time: float) -> None:
+        """The simulated clock started again (a new simulation): the next frame is due now."""
+        self.next_time = float(time)
+
+    def offer(self, time: float, draw: Callable[[], np.ndarray]) -> bool:
+        """Add a frame drawn by ``draw`` if one is due at simulated ``time``."""
+        if time < self.next_time - 1e-9:
+            return False
+        self.writer.add(draw())
+        self.next_time += 1 / self.fps
+        return True
+
+    def close(self) -> Path:
+        return self.writer.close()
+
+    def abort(self) -> None:
+        self.writer.abort()
+
+
+def record_grasp(
+    run: GraspRun, path: str | os.PathLike, fps: float = 25.0, width: int = 640, height: int = 480
+) -> GraspResult:
+    """Run the grasp to its end, writing it to an MP4 (nothing is left on failure)."""
+    sim = run.sim
+    renderer = fitted_renderer(sim, run, width, height)
+    rec = Recording(path, fps, sim.time)
+
+    def draw() -> np.ndarray:
+        return draw_frame(renderer, sim, run)
+
+    try:
+        rec.offer(sim.time, draw)
+        result = run.run(lambda r: rec.offer(sim.time, draw))
+    except BaseException:
+        rec.abort()
+        raise
+    rec.close()
+    return result
+
+
+class Capture:
+    """The viewer's offscreen output: one renderer per simulation, a PNG now, an MP4 while
+    recording. File names are relative to ``out_dir``."""
+
+    def __init__(self, out_dir: str | os.PathLike) -> None:
+        self.out_dir = Path(out_dir)
+        self.renderer: Renderer | None = None
+        self.recording: Recording | None = None
+
+    def path(self, name: str | os.PathLike) -> Path:
+        p = Path(name)
+        return p if p.is_absolute() else self.out_dir / p
+
+    def new_simulation(self, time: float) -> None:
+        """Frame the next one afresh; a recording goes on from the new clock."""
+        self.renderer = None
+        if self.recording is not None:
+            self.recording.restart(time)
+
+    def frame(
+        self,
+        sim: Simulation,
+        grasp: GraspRun | None,
+        show: Show,
+        width: int = 640,
+        height: int = 480,
+    ) -> np.ndarray:
+        r = self.renderer
+        if r is None or (r.width, r.height) != (width, height):
+            r = self.renderer = fitted_renderer(sim, grasp, width, height)
+        return draw_frame(r, sim, grasp, show)
+
+    def screenshot(self, name: str | os.PathLike, image: np.ndarray) -> Path:
+        return write_png(self.path(name), image)
+
+    def start(self, name: str | os.PathLike, time: float) -> Recording:
+        self.recording = Recording(self.path(name), RECORD_FPS, time)
+        return self.recording
+
+    def stop(self) -> Recording | None:
+        rec, self.recording = self.recording, None
+        if rec is not None:
+            rec.close()
+        return rec

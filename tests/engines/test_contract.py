@@ -1,0 +1,283 @@
+"""The contract every registered engine passes, unchanged: physics against closed forms and
+the oracle, the protocol's guarantees, and the capabilities an engine claims.
+
+Parametrised over ``springmesh.engines.ENGINES``; an engine whose package is missing skips.
+Tolerances are the contract's, not an engine's: an engine that needs other options to meet
+them names them in ``EXACT_OPTIONS``.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import springmesh as sm
+from springmesh import engines, oracle
+from springmesh.engines import KinematicBodies, RuntimeEdits, State
+from springmesh.errors import (
+    EngineUnavailableError,
+    ParameterError,
+    SimulationError,
+    UnsupportedSceneError,
+)
+from springmesh.experiment import run_scene
+from springmesh.rest import RestCriterion, check_state, run_until_rest
+from springmesh.scene import GRAVITY, Box, Ground, Scene, Sphere
+from tests.helpers import vertical_chain
+
+# Options under which an engine is at its most exact without contact (PhysX: TGS, no
+# sleeping; its default PGS profile sleeps a few percent short of equilibrium). Scenes with a
+# load use the engine's defaults: under a cube PhysX's TGS never comes to rest (measured).
+EXACT_OPTIONS = {"physx": {"profile": "accurate"}}
+
+
+@pytest.fixture(params=engines.ENGINES)
+def engine(request):
+    name = request.param
+    if not engines.available(name):
+        pytest.skip(f"engine {name!r}: package {engines.engine_module(name).PACKAGE} missing")
+    return name
+
+
+def build(scene, engine, exact=True):
+    return engines.build(scene, engine, EXACT_OPTIONS.get(engine) if exact else None)
+
+
+def far_mesh():
+    """A 1-cell mesh whose four nodes are all fixed (perimeter): it only gives a scene."""
+    return sm.grid((1, 1), size=(1, 1))
+
+
+# -- physics ---------------------------------------------------------------------------------
+def test_free_fall(engine):
+    scene = Scene(far_mesh(), sm.Material(), (Box(edge=1, mass=2, position=(50, 0, 0)),))
+    sim = build(scene, engine)
+    n = 2000  # 20 s: a fixed-step integrator's O(dt/t) offset is 5e-4 here
+    sim.step(n)
+    s = sim.state()
+    t = n * scene.dt
+    assert s.time == pytest.approx(t)
+    assert -s.object_poses[0, 2] == pytest.approx(0.5 * GRAVITY * t * t, rel=1e-3)
+    assert -s.object_velocities[0, 2] == pytest.approx(GRAVITY * t, rel=1e-3)
+    np.testing.assert_allclose(s.object_poses[0, :2], [50, 0], atol=1e-6)
+
+
+@pytest.mark.parametrize("model", ["axial", "unity"])
+@pytest.mark.parametrize("n", [2, 5])
+def test_hanging_chain_against_oracle(engine, model, n):
+    top = vertical_chain(n)
+    mat = sm.Material(
+        k=50.0, c=2.0, node_mass=0.1, node_gravity=True, spring_model=model, tolerance=0.0,
+        freeze_rotation=True, collider_radius=0.2,
+    )  # fmt: skip
+    scene = Scene(top, mat)
+    sim = build(scene, engine)
+    run = run_until_rest(sim, RestCriterion(max_time=30))
+    assert run.settled, run.reason
+    want = oracle.solve(scene).positions
+    got = sim.state().node_positions
+    sag_want = top.positions[1:, 2] - want[1:, 2]
+    sag_got = top.positions[1:, 2] - got[1:, 2]
+    np.testing.assert_allclose(sag_got, sag_want, rtol=0.02)
+
+
+@pytest.mark.parametrize("cells, size, edge, mass", [(6, 6, 2.0, 1.0), (5, 20, 4.0, 10.0)])
+def test_mesh_under_cube_against_oracle(engine, cells, size, edge, mass):
+    # Axial Spring Joints: the construction every engine realises exactly. (PhysX's PGS does
+    # not solve Unity's off-centre anchors under a load; see docs/engine.md.)
+    top = sm.grid((cells, cells), size=(size, size))
+    mat = sm.Material(spring_model="axial", freeze_rotation=True)
+    scene = Scene(top, mat, (Box(edge=edge, mass=mass),))
+    result, sim = run_scene(scene, engine, None, RestCriterion())
+    assert result.settled, result.reason
+    o = oracle.solve(scene)
+    assert result.d_mean == pytest.approx(o.d_mean, rel=0.02)
+    # At rest the mesh carries the load: the contact force is its weight.
+    assert result.contact_force == pytest.approx(mass * GRAVITY, rel=0.02)
+
+
+def test_box_on_ground_feels_its_weight(engine):
+    scene = Scene(
+        far_mesh(), sm.Material(), (Box(edge=0.4, mass=3.0, position=(5, 0, 0.25)),),
+        ground=Ground(height=0.0),
+    )  # fmt: skip
+    sim = build(scene, engine)
+    sim.step(200)
+    s = sim.state()
+    assert s.object_poses[0, 2] == pytest.approx(0.2, abs=0.01)
+    assert sim.contact_forces()[0] == pytest.approx([0, 0, 3.0 * GRAVITY], abs=0.05 * 3 * GRAVITY)
+
+
+def test_pinned_nodes_stay_put(engine):
+    top = sm.grid((4, 4), size=(4, 4))
+    pins = np.zeros(top.n_nodes, bool)
+    pins[[0, 4, 12]] = True  # two corners and one interior node
+    mat = sm.Material(node_gravity=True, fixed="none", joint="configurable", k=50, c=5)
+    sim = build(Scene(top, mat, pins=pins), engine)
+    sim.step(100)
+    s = sim.state()
+    np.testing.assert_array_equal(s.node_pinned, pins)
+    np.testing.assert_allclose(s.node_positions[pins], top.positions[pins], atol=1e-6)
+    assert (top.positions[~pins, 2] - s.node_positions[~pins, 2]).max() > 0.01  # the rest sags
+
+
+def test_two_identical_runs_are_identical(engine):
+    def once():
+        scene = Scene(sm.grid((5, 5)), sm.Material(joint="configurable"), (Box(edge=2, mass=1),))
+        sim = build(scene, engine)
+        sim.step(150)
+        return sim.state()
+
+    a, b = once(), once()
+    np.testing.assert_array_equal(a.node_positions, b.node_positions)
+    np.testing.assert_array_equal(a.object_poses, b.object_poses)
+
+
+def test_guard_raises_on_explosion_and_names_the_step(engine):
+    top = sm.grid((4, 4))
+    sim = build(Scene(top, sm.Material(joint="configurable")), engine)
+    f = np.zeros((top.n_nodes, 3))
+    f[6] = [0, 0, 1e7]  # 1e9 m/s^2 on a 0.01 kg node
+    sim.set_node_forces(f)
+    np.testing.assert_array_equal(sim.node_forces(), f)
+    with pytest.raises(SimulationError, match=r"blew up.*dt\*sqrt"):
+        run_until_rest(sim, RestCriterion(max_time=1))
+
+
+def test_bad_node_forces_are_refused(engine):
+    top = sm.grid((2, 2))
+    sim = build(Scene(top, sm.Material()), engine)
+    bad = np.zeros((top.n_nodes, 3))
+    bad[4, 2] = np.nan
+    with pytest.raises(ParameterError, match="forces"):
+        sim.set_node_forces(bad)
+    with pytest.raises(ParameterError, match="forces"):
+        sim.set_node_forces(np.zeros((3, 3)))
+    check_state(sim)  # nothing was applied
+
+
+# -- the protocol ------------------------------------------------------------------------
+def test_state_is_a_frozen_snapshot_in_topology_order(engine):
+    top = sm.grid((3, 3))
+    scene = Scene(top, sm.Material(), (Box(edge=1, mass=1), Sphere(radius=0.3, mass=1)))
+    sim = build(scene, engine, exact=False)
+    s = sim.state()
+    assert isinstance(sim, engines.Simulation) and isinstance(s, State)
+    assert sim.engine == engine and sim.scene is scene
+    assert s.node_positions.shape == (top.n_nodes, 3) and s.object_poses.shape == (2, 7)
+    assert s.object_velocities.shape == (2, 6)
+    np.testing.assert_allclose(s.node_positions, top.positions, atol=1e-6)
+    np.testing.assert_allclose(s.object_poses[:, :3], [scene.object_position(i) for i in (0, 1)])
+    with pytest.raises(ValueError):
+        s.node_positions[0, 0] = 1.0
+    sim.step(10)
+    assert sim.state().time == pytest.approx(0.1) and s.time == 0.0  # the old one is unchanged
+
+
+def test_options_are_typed_and_checked(engine):
+    mod = engines.engine_module(engine)
+    opts = engines.make_options(engine, None)
+    assert isinstance(opts, mod.Options) and opts.to_dict() == mod.Options().to_dict()
+    with pytest.raises(ParameterError, match="no_such_option"):
+        engines.make_options(engine, {"no_such_option": 1})
+    sim = build(Scene(sm.grid((2, 2))), engine, exact=False)
+    assert sim.options == opts
+    d = engines.describe(engine)
+    assert d["engine"] == engine and d["available"] and d["version"]
+    assert set(d["capabilities"]) <= set(engines.CAPABILITIES)
+
+
+def test_unsupported_scene_is_refused_before_building(engine, monkeypatch):
+    mod = engines.engine_module(engine)
+
+    def refuse(scene, options):
+        raise UnsupportedSceneError(f"widgets are not supported by {engine}")
+
+    def never(scene, options):
+        raise AssertionError("built a scene it had refused")
+
+    monkeypatch.setattr(mod, "check_scene", refuse)
+    monkeypatch.setattr(mod, "create", never)
+    with pytest.raises(UnsupportedSceneError, match="widgets"):
+        engines.build(Scene(sm.grid((2, 2))), engine)
+
+
+def test_missing_package_is_one_clear_error(engine, monkeypatch):
+    monkeypatch.setattr(engines, "available", lambda name: False)
+    with pytest.raises(EngineUnavailableError, match=engines.engine_module(engine).PACKAGE):
+        engines.build(Scene(sm.grid((2, 2))), engine)
+
+
+def test_unknown_engine_is_refused():
+    with pytest.raises(ParameterError, match="engine"):
+        engines.build(Scene(sm.grid((2, 2))), "no-such-engine")
+
+
+# -- capabilities, where claimed ---------------------------------------------------------------
+def claims(engine, capability):
+    if capability not in engines.engine_module(engine).CAPABILITIES:
+        pytest.skip(f"{engine} does not claim {capability}")
+
+
+def test_claimed_capabilities_are_implemented(engine):
+    sim = build(Scene(sm.grid((2, 2))), engine, exact=False)
+    assert set(engines.capabilities_of(sim)) == set(engines.engine_module(engine).CAPABILITIES)
+
+
+def test_runtime_edits(engine):
+    claims(engine, "runtime-edits")
+    top = sm.grid((6, 6), size=(6, 6))
+    scene = Scene(top, sm.Material(joint="configurable"))
+    sim = build(scene, engine, exact=False)
+    assert isinstance(sim, RuntimeEdits)
+    i = sim.add_object(Box(edge=1.0, mass=1.0))
+    assert i == 0 and len(sim.objects) == 1 and scene.objects == () and sim.scene is scene
+    s = sim.state()
+    assert s.object_poses.shape == (1, 7)
+    r = scene.material.radius(top)
+    assert s.object_poses[0, 2] == pytest.approx(top.positions[:, 2].max() + r + 0.5 + 0.01)
+    centre = int(np.argmin(np.linalg.norm(top.positions[:, :2], axis=1)))
+    sim.set_node_pinned(centre, True)
+    sim.step(100)  # the box lands on a pinned centre node: it does not move
+    s = sim.state()
+    assert s.node_pinned[centre]
+    np.testing.assert_allclose(s.node_positions[centre], top.positions[centre], atol=1e-6)
+    target = top.positions[centre] + [0, 0, 0.3]
+    for _ in range(5):
+        sim.move_pinned_node(centre, target)
+        sim.step(1)
+    np.testing.assert_allclose(sim.state().node_positions[centre], target, atol=1e-4)
+    sim.set_node_pinned(centre, False)
+    assert not sim.state().node_pinned[centre]
+    with pytest.raises(ParameterError, match="node"):
+        sim.set_node_pinned(0, False)  # fixed by the material
+    with pytest.raises(ParameterError, match="node"):
+        sim.move_pinned_node(centre, target)  # no longer pinned
+    with pytest.raises(ParameterError, match="node"):
+        sim.set_node_pinned(top.n_nodes, True)
+
+
+def test_kinematic_bodies_push_and_feel(engine):
+    claims(engine, "kinematic-bodies")
+    scene = Scene(
+        far_mesh(), sm.Material(), (Sphere(radius=0.2, mass=1.0, position=(5, 0, 0.2)),),
+        ground=Ground(height=0.0),
+    )  # fmt: skip
+    sim = build(scene, engine, exact=False)
+    assert isinstance(sim, KinematicBodies)
+    pad = sim.add_kinematic_box((0.1, 0.5, 0.5), (4.0, 0, 0.5))
+    sim.step(20)
+    for k in range(100):  # the pad sweeps +x at 1 m/s through the ball's place
+        sim.set_kinematic_target(pad, (4.0 + 0.01 * (k + 1), 0, 0.5))
+        sim.step(1)
+        forces, _ = sim.kinematic_contact_forces()
+        if np.abs(forces[pad]).max() > 0:
+            break
+    assert sim.kinematic_poses()[pad, 0] == pytest.approx(4.0 + 0.01 * (k + 1), abs=1e-5)
+    assert np.abs(forces[pad]).max() > 0, "the pad never touched the ball"
+    sim.step(30)
+    for k in range(30):
+        sim.set_kinematic_target(pad, (4.0 + 0.01 * (k + 1) + 0.01 * k, 0, 0.5))
+        sim.step(1)
+    assert sim.state().object_poses[0, 0] > 5.05  # the ball was pushed along
+    assert math.isfinite(sim.state().object_poses[0, 0])
