@@ -18,6 +18,7 @@ import warnings
 
 import numpy as np
 
+from springmesh import links
 from springmesh.engines.physx import PROFILES, Options
 from springmesh.engines.protocol import State
 from springmesh.errors import ParameterError, check_index, check_positive
@@ -127,6 +128,7 @@ class PhysxSimulation:
         # Links between two fixed nodes can never act: PhysX would only carry dead rows.
         active = ~(fixed[top.links[:, 0]] & fixed[top.links[:, 1]])
         joints = []
+        unity_range = links.spring_range(mat)  # the force law's [lo, hi]
         if mat.joint == "configurable":
             ks, cs = mat.angular_coefficients(top)
             limit = top.spacing if mat.linear_limit is None else mat.linear_limit
@@ -142,8 +144,7 @@ class PhysxSimulation:
                     j.set_pose_in_parent(offset)
                     # SAPIEN fixes PhysX's tolerance at 0; widening [min, max] by Unity's
                     # tolerance gives the same force k*(d - max - tol) beyond the range.
-                    low = max(0.0, mat.min_distance - mat.tolerance) if mat.min_distance else 0.0
-                    j.set_limit(low, mat.max_distance + mat.tolerance, k[li], c[li])
+                    j.set_limit(*unity_range, k[li], c[li])
                 else:
                     r = float(top.rest_length[li])
                     j.set_limit(r, r, k[li], c[li])
