@@ -66,6 +66,19 @@ def _table_rows(lines):
     return {r[0]: r[1:] for r in rows if len(r) > 1 and not r[0].startswith("---")}
 
 
+def count_runs(monkeypatch) -> list[str]:
+    """The ids of the cases run from now on (protocol.run_case wrapped)."""
+    calls: list[str] = []
+    real = protocol.run_case
+
+    def counting(case, max_time=60.0):
+        calls.append(case.id)
+        return real(case, max_time)
+
+    monkeypatch.setattr(protocol, "run_case", counting)
+    return calls
+
+
 def test_csv_has_every_case_and_the_required_columns(tiny_run):
     out, _, _ = tiny_run
     with open(out / "cases.csv") as f:
@@ -154,14 +167,7 @@ def test_other_engine_options_are_a_separate_run(tiny_run, tmp_path, monkeypatch
     shutil.copy(out / "cases" / f"{uni[0].id}.json", out / "cases" / f"{acc[0].id}.json")
     assert protocol.load_done(acc[0], out) is None
 
-    calls = []
-    real = protocol.run_case
-
-    def counting(case, max_time=60.0):
-        calls.append(case.id)
-        return real(case, max_time)
-
-    monkeypatch.setattr(protocol, "run_case", counting)
+    calls = count_runs(monkeypatch)
     path = reproduce(
         out, cases=acc, workers=1, progress=False, experiments=("fig4",), options=ACCURATE
     )
@@ -199,14 +205,7 @@ def test_report_refuses_rows_of_several_engine_runs(tmp_path):
 
 def test_rerun_skips_finished_cases_and_resumes_after_interruption(tiny_run, monkeypatch):
     out, _, _ = tiny_run
-    calls = []
-    real = protocol.run_case
-
-    def counting(case, max_time=60.0):
-        calls.append(case.id)
-        return real(case, max_time)
-
-    monkeypatch.setattr(protocol, "run_case", counting)
+    calls = count_runs(monkeypatch)
     protocol.run_cases(TINY, out, workers=1, progress=False)
     assert calls == []  # everything was there
     # An interrupted run: one case file missing, one left half-written by a kill.

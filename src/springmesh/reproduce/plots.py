@@ -98,20 +98,12 @@ def k_eq_vs_load(idx: Index, out: Path) -> str:
         pts = load_means(idx, joint, "oracle_k_eq") if joint != "cj" else []
         if pts:
             ax.plot(*zip(*pts, strict=True), ":", color=f"C{i}", label="  its oracle")
-    ax.plot(
-        paper.CUBE_MASSES,
-        [paper.TABLE3[m][2] for m in paper.CUBE_MASSES],
-        "x--",
-        color="k",
-        label="paper SJ (Table 3)",
-    )
-    ax.plot(
-        paper.CUBE_MASSES,
-        [paper.TABLE5[m][2] for m in paper.CUBE_MASSES],
-        "s--",
-        color="grey",
-        label="paper CJ (Table 5)",
-    )
+    for table, style, color, label in (
+        (paper.TABLE3, "x--", "k", "paper SJ (Table 3)"),
+        (paper.TABLE5, "s--", "grey", "paper CJ (Table 5)"),
+    ):
+        k_mean = [table[m][2] for m in paper.CUBE_MASSES]
+        ax.plot(paper.CUBE_MASSES, k_mean, style, color=color, label=label)
     ax.set_xlabel("cube mass [kg]")
     ax.set_ylabel("mean K_eq [N/m]")
     ax.set_yscale("log")
