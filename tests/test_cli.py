@@ -137,3 +137,20 @@ def test_help_keeps_the_units(capsys):
     assert code == 0
     for unit in ("[m]", "[kg]", "[s]", "[N/m]"):
         assert unit in out
+
+
+@pytest.mark.parametrize("value", ["nan", "-5", "inf"])
+def test_simulate_refuses_a_bad_cube(capsys, value):
+    for option in ("--cube-mass", "--cube-edge"):
+        code, _, err = run(capsys, "simulate", "grid", "--cells", "2", "2", option, value)
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and option.strip("-").replace("-", "_") in lines[0]
+
+
+def test_json_output_is_standard_json(capsys):
+    from springmesh.cli.output import emit
+
+    emit({"a": float("nan"), "b": [1.0, float("inf")], "c": {"d": -float("inf")}}, True)
+    out = capsys.readouterr().out
+    d = json.loads(out, parse_constant=lambda c: pytest.fail(f"non-standard JSON: {c}"))
+    assert d == {"a": None, "b": [1.0, None], "c": {"d": None}}

@@ -1,15 +1,27 @@
 """Printing results: JSON for machines, a rich table for people."""
 
 import json
+import math
 from typing import Any
 
 import typer
 
 
+def json_safe(v: Any) -> Any:
+    """``v`` with every non-finite float as None: standard JSON has no NaN or Infinity."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_safe(x) for x in v]
+    return v
+
+
 def emit(data: dict[str, Any] | list, as_json: bool, title: str = "") -> None:
-    """Print ``data`` as JSON or as a readable table."""
+    """Print ``data`` as standard JSON (non-finite numbers as null) or as a readable table."""
     if as_json:
-        typer.echo(json.dumps(data, indent=2))
+        typer.echo(json.dumps(json_safe(data), indent=2, allow_nan=False))
         return
     from rich.console import Console
     from rich.table import Table

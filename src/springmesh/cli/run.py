@@ -39,11 +39,14 @@ def simulate(
 ) -> None:
     """Run one scenario to rest (cube dropped centred on the mesh) and print its measurements."""
     from springmesh import io
+    from springmesh.errors import check_positive
     from springmesh.experiment import run_scene
     from springmesh.material import Material
     from springmesh.rest import RestCriterion
     from springmesh.scene import Box, Scene
 
+    check_positive("cube_mass", cube_mass, allow_zero=True)  # before anything is built
+    check_positive("cube_edge", cube_edge)
     top = build_topology(kind, topology_params)
     mat = Material().replace(**material)
     objects = (Box(edge=cube_edge, mass=cube_mass),) if cube_mass > 0 else ()
