@@ -35,3 +35,11 @@ def test_pins_as_indices_or_mask():
     assert a.fixed.sum() == 2
     with pytest.raises(sm.ParameterError, match="pins"):
         Scene(top, pins=[top.n_nodes])
+
+
+def test_many_auto_placed_objects_stack_in_linear_time():
+    top = sm.grid((2, 2), size=(2, 2))
+    scene = Scene(top, sm.Material(collider_radius=0.1), tuple(Box(edge=0.2) for _ in range(40)))
+    z = [scene.object_position(i)[2] for i in (0, 1, 39)]
+    assert z[1] - z[0] == pytest.approx(0.2 + 0.01)
+    assert z[2] - z[0] == pytest.approx(39 * (0.2 + 0.01))

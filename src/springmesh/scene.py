@@ -149,10 +149,13 @@ class Scene:
         o = self.objects[i]
         if o.position is not None:
             return np.asarray(o.position, dtype=float)
+        # Only the last auto-placed object below this one sets the stack's top (it sits on
+        # all earlier ones), so the recursion is one chain, not a tree.
+        below = [j for j in range(i) if self.objects[j].position is None]
         stack_top = None
-        for j in range(i):
-            if self.objects[j].position is None:
-                stack_top = float(self.object_position(j)[2]) + self.objects[j].half_height
+        if below:
+            j = below[-1]
+            stack_top = float(self.object_position(j)[2]) + self.objects[j].half_height
         r = self.material.radius(self.topology)
         return place_above(self.topology.positions, r, o, stack_top, self.drop_gap)
 
