@@ -371,8 +371,8 @@ class PhysxSimulation:
         above the mesh and the objects as they are now); ``scene`` stays as it was built."""
         if not isinstance(obj, (Box, Sphere)):
             raise ParameterError("object", obj, "must be a Box or a Sphere")
-        s = self.state()
         if position is None:
+            s = self.state()
             tops = [p[2] + o.half_height for p, o in zip(s.object_poses, self.objects, strict=True)]
             r = self.scene.material.radius(self.scene.topology)
             at = place_above(s.node_positions, r, obj, max(tops, default=None), self.scene.drop_gap)
