@@ -29,8 +29,10 @@ while its spring acts (PhysX's distance joint), and on every axis for the drives
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
+from numba import njit
 
 from springmesh.material import Material
 from springmesh.topology import Topology
@@ -57,6 +59,73 @@ def _unit(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return length, w / np.maximum(length, _EPS)[:, None]
 
 
+# -- the laws, one link at a time -----------------------------------------------------------
+# Written as scalar functions compiled by numba, so that an engine's kernels call the very
+# same law inside their loops; the array functions below loop over them for everyone else.
+@njit(cache=True, inline="always")
+def range_spring_1(wx: float, wy: float, wz: float, lo: float, hi: float, k: float):
+    """One range spring on w: (energy, gradient (3), Hessian xx, xy, xz, yy, yz, zz)."""
+    length = math.sqrt(wx * wx + wy * wy + wz * wz)
+    inv = 1.0 / max(length, _EPS)
+    nx, ny, nz = wx * inv, wy * inv, wz * inv
+    excess = max(length - hi, 0.0) - max(lo - length, 0.0)  # > 0 pulls the ends together
+    f = k * excess
+    # At a bound the one-sided curvature is taken (the stiffer side); an axial spring
+    # (lo = hi = r) at rest thus keeps k n n^T. A lower bound of 0 never acts. The exact
+    # transverse curvature k (1 - bound/|w|) is clamped at 0 (a compressed spring) to stay PSD.
+    a = t = 0.0
+    if length >= hi:
+        a, t = 1.0, max(1.0 - hi * inv, 0.0)
+    elif lo > 0.0 and length <= lo:
+        a, t = 1.0, max(1.0 - lo * inv, 0.0)
+    s, d = k * (a - t), k * t  # H = k (a n n^T + t (I - n n^T))
+    return (
+        0.5 * k * excess * excess,
+        f * nx, f * ny, f * nz,
+        s * nx * nx + d, s * nx * ny, s * nx * nz, s * ny * ny + d, s * ny * nz, s * nz * nz + d,
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def axial_damper_1(wx: float, wy: float, wz: float, rx: float, ry: float, rz: float, c: float):
+    """Damping along w of the rate r: (force (3), Jacobian xx, xy, xz, yy, yz, zz) = c n n^T."""
+    inv = 1.0 / max(math.sqrt(wx * wx + wy * wy + wz * wz), _EPS)
+    nx, ny, nz = wx * inv, wy * inv, wz * inv
+    f = c * (rx * nx + ry * ny + rz * nz)
+    return (
+        f * nx, f * ny, f * nz,
+        c * nx * nx, c * nx * ny, c * nx * nz, c * ny * ny, c * ny * nz, c * nz * nz,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _range_springs(w, lo, hi, k, energy, grad, hess):
+    for i in range(w.shape[0]):
+        r = range_spring_1(w[i, 0], w[i, 1], w[i, 2], lo[i], hi[i], k[i])
+        energy[i] = r[0]
+        grad[i, 0], grad[i, 1], grad[i, 2] = r[1], r[2], r[3]
+        _sym_into(hess, i, r[4], r[5], r[6], r[7], r[8], r[9])
+
+
+@njit(cache=True)
+def _axial_dampers(w, rate, c, force, jac):
+    for i in range(w.shape[0]):
+        r = axial_damper_1(w[i, 0], w[i, 1], w[i, 2], rate[i, 0], rate[i, 1], rate[i, 2], c[i])
+        force[i, 0], force[i, 1], force[i, 2] = r[0], r[1], r[2]
+        _sym_into(jac, i, r[3], r[4], r[5], r[6], r[7], r[8])
+
+
+@njit(cache=True, inline="always")
+def _sym_into(out, i, xx, xy, xz, yy, yz, zz):
+    out[i, 0, 0], out[i, 0, 1], out[i, 0, 2] = xx, xy, xz
+    out[i, 1, 0], out[i, 1, 1], out[i, 1, 2] = xy, yy, yz
+    out[i, 2, 0], out[i, 2, 1], out[i, 2, 2] = xz, yz, zz
+
+
+def _per_link(value, m: int) -> np.ndarray:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=float), m))
+
+
 def range_spring(
     w: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: np.ndarray, hessian: bool = True
 ) -> Terms:
@@ -66,28 +135,11 @@ def range_spring(
     The exact Hessian is k [n n^T active + (1 - bound/|w|) (I - n n^T)]; its transverse part is
     clamped at 0 where negative (a compressed spring), which keeps every block PSD.
     """
-    w = np.asarray(w, dtype=float)
-    k = np.broadcast_to(np.asarray(k, dtype=float), len(w))
-    lo = np.broadcast_to(np.asarray(lo, dtype=float), len(w))
-    hi = np.broadcast_to(np.asarray(hi, dtype=float), len(w))
-    length, n = _unit(w)
-    over = np.clip(length - hi, 0.0, None)
-    under = np.clip(lo - length, 0.0, None)
-    excess = over - under  # signed: > 0 pulls the ends together
-    energy = 0.5 * k * excess**2
-    # A spring with hi == 0 at |w| == 0 has grad k w == 0 whatever n is: no special case.
-    grad = (k * excess)[:, None] * n
-    if not hessian:
-        return Terms(energy, grad, None)
-    # At a bound the one-sided curvature is taken (the stiffer side); an axial spring
-    # (lo = hi = r) at rest thus keeps k n n^T. A lower bound of 0 never acts.
-    active = (length >= hi) | ((lo > 0) & (length <= lo))
-    bound = np.where(length >= hi, hi, lo)
-    # hi == 0 at |w| == 0: 1 - 0/eps = 1, the Hessian k I of E = 1/2 k |w|^2.
-    trans = np.where(active, np.clip(1.0 - bound / np.maximum(length, _EPS), 0.0, None), 0.0)
-    nn = n[:, :, None] * n[:, None, :]
-    hess = k[:, None, None] * (nn * active[:, None, None] + trans[:, None, None] * (_EYE - nn))
-    return Terms(energy, grad, hess)
+    w = np.ascontiguousarray(w, dtype=float).reshape(-1, 3)
+    m = len(w)
+    energy, grad, hess = np.empty(m), np.empty((m, 3)), np.empty((m, 3, 3))
+    _range_springs(w, _per_link(lo, m), _per_link(hi, m), _per_link(k, m), energy, grad, hess)
+    return Terms(energy, grad, hess if hessian else None)
 
 
 def axial_damper(
@@ -95,34 +147,67 @@ def axial_damper(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Damping along the link: force c (rate . n) n on the link variable (M, 3) and its
     Jacobian with respect to the rate, c n n^T (M, 3, 3) (zero where not ``active``)."""
-    _, n = _unit(np.asarray(w, dtype=float))
-    c = np.broadcast_to(np.asarray(c, dtype=float), len(n))
+    w = np.ascontiguousarray(w, dtype=float).reshape(-1, 3)
+    m = len(w)
+    c = _per_link(c, m)
     if active is not None:
         c = np.where(active, c, 0.0)
-    along = np.einsum("ij,ij->i", n, rate)
-    return (c * along)[:, None] * n, c[:, None, None] * (n[:, :, None] * n[:, None, :])
+    force, jac = np.empty((m, 3)), np.empty((m, 3, 3))
+    _axial_dampers(w, np.ascontiguousarray(rate, dtype=float).reshape(-1, 3), c, force, jac)
+    return force, jac
+
+
+@njit(cache=True, inline="always")
+def drive_1(ex: float, ey: float, ez: float, k: float):
+    """A drive 1/2 k |e|^2 on e (the Configurable Joint's linear drive on the anchor error, its
+    angular drive on the relative rotation vector): (energy, gradient (3)); Hessian k I."""
+    return 0.5 * k * (ex * ex + ey * ey + ez * ez), k * ex, k * ey, k * ez
+
+
+@njit(cache=True, inline="always")
+def soft_limit_1(ex: float, ey: float, ez: float, limit: float, k: float):
+    """The soft linear limit per axis, 1/2 k sum_i (|e_i| - limit)_+^2: (energy, gradient (3),
+    and per axis 1.0 where it acts, else 0.0: its Hessian is k diag(acts))."""
+    px, py, pz = max(abs(ex) - limit, 0.0), max(abs(ey) - limit, 0.0), max(abs(ez) - limit, 0.0)
+    return (
+        0.5 * k * (px * px + py * py + pz * pz),
+        k * math.copysign(px, ex), k * math.copysign(py, ey), k * math.copysign(pz, ez),
+        1.0 if px > 0.0 else 0.0, 1.0 if py > 0.0 else 0.0, 1.0 if pz > 0.0 else 0.0,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _drives(e, k, energy, grad):
+    for i in range(e.shape[0]):
+        r = drive_1(e[i, 0], e[i, 1], e[i, 2], k[i])
+        energy[i], grad[i, 0], grad[i, 1], grad[i, 2] = r
+
+
+@njit(cache=True)
+def _soft_limits(e, limit, k, energy, grad, acts):
+    for i in range(e.shape[0]):
+        r = soft_limit_1(e[i, 0], e[i, 1], e[i, 2], limit, k[i])
+        energy[i], grad[i, 0], grad[i, 1], grad[i, 2] = r[0], r[1], r[2], r[3]
+        acts[i, 0], acts[i, 1], acts[i, 2] = r[4], r[5], r[6]
 
 
 def linear_drive(e: np.ndarray, k: np.ndarray, hessian: bool = True) -> Terms:
     """The Configurable Joint's linear drives: E = 1/2 k |e|^2 on the anchor error e."""
-    e = np.asarray(e, dtype=float)
-    k = np.broadcast_to(np.asarray(k, dtype=float), len(e))
-    energy = 0.5 * k * np.einsum("ij,ij->i", e, e)
-    hess = k[:, None, None] * _EYE if hessian else None
-    return Terms(energy, k[:, None] * e, hess)
+    e = np.ascontiguousarray(e, dtype=float).reshape(-1, 3)
+    k = _per_link(k, len(e))
+    energy, grad = np.empty(len(e)), np.empty((len(e), 3))
+    _drives(e, k, energy, grad)
+    return Terms(energy, grad, k[:, None, None] * _EYE if hessian else None)
 
 
 def soft_limit(e: np.ndarray, limit: float, k: np.ndarray, hessian: bool = True) -> Terms:
     """The Configurable Joint's soft linear limit, per axis of the joint frame:
     E = 1/2 k sum_i (|e_i| - limit)_+^2."""
-    e = np.asarray(e, dtype=float)
-    k = np.broadcast_to(np.asarray(k, dtype=float), len(e))
-    excess = np.clip(np.abs(e) - limit, 0.0, None)
-    energy = 0.5 * k * (excess**2).sum(axis=1)
-    grad = k[:, None] * np.sign(e) * excess
-    hess = None
-    if hessian:
-        hess = k[:, None, None] * (excess > 0)[:, :, None] * _EYE
+    e = np.ascontiguousarray(e, dtype=float).reshape(-1, 3)
+    k = _per_link(k, len(e))
+    energy, grad, acts = np.empty(len(e)), np.empty((len(e), 3)), np.empty((len(e), 3))
+    _soft_limits(e, float(limit), k, energy, grad, acts)
+    hess = k[:, None, None] * acts[:, :, None] * _EYE if hessian else None
     return Terms(energy, grad, hess)
 
 
@@ -130,8 +215,7 @@ def angular_drive(theta: np.ndarray, k: float, hessian: bool = True) -> Terms:
     """The Configurable Joint's angular drives: E = 1/2 k |theta|^2 on the relative rotation
     vector theta (M, 3) [rad]; the gradient is the restoring torque's negative."""
     theta = np.asarray(theta, dtype=float)
-    kk = np.full(len(theta), float(k))
-    return linear_drive(theta, kk, hessian)
+    return linear_drive(theta, np.full(len(theta), float(k)), hessian)
 
 
 # -- the links of a mesh -------------------------------------------------------------------

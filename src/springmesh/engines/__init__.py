@@ -37,6 +37,7 @@ from springmesh.scene import Scene
 # name -> module of the engine's folder (imported on demand).
 _MODULES: dict[str, str] = {
     "physx": "springmesh.engines.physx",
+    "msd": "springmesh.engines.msd",
 }
 ENGINES: tuple[str, ...] = tuple(_MODULES)
 DEFAULT_ENGINE = "physx"

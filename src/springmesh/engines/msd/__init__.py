@@ -1,0 +1,77 @@
+"""msd: springmesh's own engine. Backward Euler as energy minimisation (Newton-PCG), exact
+at rest, on the force laws of ``springmesh.links``.
+
+This module is light (numba is imported by ``create``): options, what the engine realises,
+and ``create``. The method and its measurements: docs/engine.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _dist_version
+
+from springmesh.engines.protocol import EngineOptions
+from springmesh.errors import UnsupportedSceneError, check_int, check_positive
+from springmesh.scene import Scene
+
+SUMMARY = "springmesh's implicit solver: backward Euler, Newton-PCG, penalty contact with friction"
+PACKAGE = "numba"
+CAPABILITIES = ("runtime-edits", "kinematic-bodies")
+
+
+@dataclasses.dataclass(frozen=True)
+class Options(EngineOptions):
+    """msd options.
+
+    - ``tolerance``: a step is solved when every unknown's residual, as a velocity, is below
+      this [m/s] (at rest: the static force residual is tolerance * m / dt).
+    - ``contact_stiffness``: a contact's penalty stiffness in units of the pair's reduced
+      mass over dt^2 (100: a contact 100x stiffer than one step's inertia; the penetration
+      under a load is about load / stiffness).
+    - ``max_newton`` and ``max_cg``: iteration caps; a step that hits them is counted as
+      unconverged (``diagnostics``), never silently accepted as exact.
+    """
+
+    tolerance: float = 1e-6
+    contact_stiffness: float = 100.0
+    max_newton: int = 50
+    max_cg: int = 1000
+
+    def __post_init__(self) -> None:
+        check_positive("tolerance", self.tolerance)
+        check_positive("contact_stiffness", self.contact_stiffness)
+        check_int("max_newton", self.max_newton, 1)
+        check_int("max_cg", self.max_cg, 1)
+
+
+def version() -> str:
+    from springmesh import __version__
+
+    try:
+        return f"{__version__} (numba {_dist_version(PACKAGE)})"
+    except PackageNotFoundError:  # pragma: no cover - only without the package
+        return "not installed"
+
+
+def settings(options: Options) -> str:
+    """What the options mean, in words (for reports)."""
+    return (
+        f"backward Euler, Newton-PCG to {options.tolerance:g} m/s, "
+        f"contact stiffness {options.contact_stiffness:g} m/dt^2"
+    )
+
+
+def check_scene(scene: Scene, options: Options) -> None:
+    """Refuse, by name, what msd does not realise (yet)."""
+    mat = scene.material
+    bouncy = [o.name for o in scene.objects if o.bounciness > 0]
+    if mat.bounciness > 0 or bouncy:
+        what = "the material" if mat.bounciness > 0 else f"object {bouncy[0]!r}"
+        raise UnsupportedSceneError(f"msd's contacts are inelastic: bounciness of {what} must be 0")
+
+
+def create(scene: Scene, options: Options):
+    from springmesh.engines.msd.simulation import MsdSimulation
+
+    return MsdSimulation(scene, options)

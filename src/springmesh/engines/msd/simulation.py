@@ -1,0 +1,477 @@
+"""The msd simulation: state as numpy arrays, one backward-Euler step per ``step``
+(solver.py; contacts.py finds the contacts).
+
+- node: a point mass with a sphere collider (the material's radius). Spring Joint nodes only
+  translate (the force law of ``links`` holds their rotation frozen); Configurable Joint
+  nodes also rotate (inertia 2/5 m r^2, as PhysX's spheres), unless freeze_rotation.
+- Spring Joint: ``links.range_spring_1`` on w = x_b - x_a - offset: "axial" has offset 0 and
+  the range [r, r]; "unity" has offset d0 (the start vector: anchors coincide at the start)
+  and Unity's range with its tolerance. Its damper acts along w while the spring acts.
+- Configurable Joint (child a, parent b): linear drive and soft limit on the anchor error in
+  the parent's frame, their dampers, and the angular drive on the relative rotation.
+- rigid boxes and spheres (and kinematic boxes, the gripper pads): 6-DoF bodies, two-way
+  coupled with the nodes through contact; the ground is a plane.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from springmesh import links
+from springmesh.engines.msd import Options
+from springmesh.engines.msd import contacts as ct
+from springmesh.engines.msd import solver as sv
+from springmesh.engines.protocol import State
+from springmesh.errors import ParameterError, check_index, check_positive
+from springmesh.scene import Box, RigidObject, Scene, Sphere, place_above
+
+
+@dataclasses.dataclass
+class Diagnostics:
+    """How the solver did, over all steps so far (a result it cannot trust says so here)."""
+
+    steps: int = 0
+    newton_iterations: int = 0
+    cg_iterations: int = 0
+    unconverged_steps: int = 0  # steps that hit max_newton / max_cg above the tolerance
+    worst_residual: float = 0.0  # largest final residual of a step [m/s]
+    max_penetration: float = 0.0  # deepest contact penetration seen [m]
+    contacts: int = 0  # contact points in the last step
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+class _Bodies:
+    """Rigid bodies as arrays (objects and kinematic boxes alike, in the order added)."""
+
+    def __init__(self) -> None:
+        self.shape = np.zeros(0, np.int64)
+        self.half = np.zeros((0, 3))
+        self.radius = np.zeros(0)
+        self.mass = np.zeros(0)
+        self.inertia = np.zeros((0, 3))  # principal moments in the body frame
+        self.mu = np.zeros(0)
+        self.free = np.zeros(0, bool)  # False: kinematic
+        self.position = np.zeros((0, 3))
+        self.quaternion = np.zeros((0, 4))  # (w, x, y, z)
+        self.velocity = np.zeros((0, 6))
+        self.bound = np.zeros(0)  # bounding-sphere radius
+        self.target: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # kinematic targets
+
+    def __len__(self) -> int:
+        return len(self.mass)
+
+    def add(self, shape, half, radius, mass, inertia, mu, free, position, quaternion) -> int:
+        def cat(a, row):
+            return np.concatenate([a, np.asarray([row], dtype=a.dtype)])
+
+        self.shape = cat(self.shape, shape)
+        self.half, self.radius = cat(self.half, half), cat(self.radius, radius)
+        self.mass, self.inertia = cat(self.mass, mass), cat(self.inertia, inertia)
+        self.mu, self.free = cat(self.mu, mu), cat(self.free, free)
+        self.position = cat(self.position, position)
+        self.quaternion = cat(self.quaternion, quaternion)
+        self.velocity = cat(self.velocity, np.zeros(6))
+        self.bound = np.where(self.shape == ct.BOX, np.linalg.norm(self.half, axis=1), self.radius)
+        return len(self) - 1
+
+
+def _object_body(o: RigidObject) -> tuple:
+    if isinstance(o, Box):
+        h = o.half_size
+        moments = [h[1] ** 2 + h[2] ** 2, h[0] ** 2 + h[2] ** 2, h[0] ** 2 + h[1] ** 2]
+        return ct.BOX, h, 0.0, o.mass, o.mass / 3 * np.array(moments)
+    return ct.SPHERE, np.zeros(3), o.radius, o.mass, np.full(3, 0.4 * o.mass * o.radius**2)
+
+
+_NO_ROTATIONS = np.zeros((0, 3, 3))
+
+
+class MsdSimulation:
+    """A Scene stepped by springmesh's implicit solver. State is numpy arrays in topology order."""
+
+    engine = "msd"
+
+    def __init__(self, scene: Scene, options: Options | None = None) -> None:
+        self.scene = scene
+        self.options = options or Options()
+        top, mat = scene.topology, scene.material
+        h = scene.dt
+        n = top.n_nodes
+        self._steps = 0
+        self.diagnostics = Diagnostics()
+        self._x = top.positions.astype(np.float64).copy()
+        self._v = np.zeros((n, 3))
+        self._pinned = scene.fixed.copy()
+        self._pin_velocity = np.zeros((n, 3))  # a dragged pin's velocity over the next step
+        self._external = np.zeros((n, 3))
+        self._node_mass = np.full(n, float(mat.node_mass))
+        self._node_drag = h * mat.linear_drag * self._node_mass
+        weight = np.array([0.0, 0.0, -scene.gravity * mat.node_mass])
+        self._node_weight = np.tile(weight if mat.node_gravity else np.zeros(3), (n, 1))
+        self._radius = float(mat.radius(top))
+        self._collider = np.ones(n, bool) if mat.colliders == "all" else top.layer == 0
+
+        # Links. Those between two fixed nodes can never act: left out.
+        fixed = scene.fixed
+        keep = ~(fixed[top.links[:, 0]] & fixed[top.links[:, 1]])
+        la = np.ascontiguousarray(top.links[keep, 0], dtype=np.int64)
+        lb = np.ascontiguousarray(top.links[keep, 1], dtype=np.int64)
+        k, c = (np.ascontiguousarray(v[keep]) for v in mat.link_coefficients(top))
+        m = len(la)
+        none_i, none3 = np.zeros(0, np.int64), np.zeros((0, 3))
+        self._rotating = mat.joint == "configurable" and not mat.freeze_rotation
+        n_rot = n if self._rotating else 0
+        self._n_rot = n_rot
+        self._q = np.tile([1.0, 0.0, 0.0, 0.0], (n_rot, 1))  # node orientations
+        self._w = np.zeros((n_rot, 3))  # node angular velocities (world)
+        inertia = np.full(n_rot, 0.4 * mat.node_mass * self._radius**2)
+        self._node_inertia = inertia
+        self._node_angular_drag = h * mat.angular_drag * inertia
+        if mat.joint == "configurable":
+            ks, cs = mat.angular_coefficients(top)
+            limit = top.spacing if mat.linear_limit is None else mat.linear_limit
+            d0 = top.positions[la] - top.positions[lb]  # child a's start centre from parent b
+            self._joints = (
+                la, lb, d0, k, c, np.full(m, ks), np.full(m, cs), np.full(m, float(limit)),
+                mat.limit_factor * k, mat.limit_factor * c, np.zeros((m, 3)),
+            )  # fmt: skip
+            self._springs = (none_i, none_i, none3, *(np.zeros(0),) * 4)
+            self._link_ends = (la, lb)
+        else:
+            if mat.spring_model == "axial":
+                offset = np.zeros((m, 3))
+                lo = np.ascontiguousarray(top.rest_length[keep], dtype=float)
+                hi = lo.copy()
+            else:
+                offset = links.link_vectors(top.links, top.positions)[keep]
+                lo_hi = links.spring_range(mat)
+                lo, hi = np.full(m, lo_hi[0]), np.full(m, lo_hi[1])
+            self._springs = (la, lb, np.ascontiguousarray(offset), lo, hi, k, c)
+            z = np.zeros(0)
+            self._joints = (none_i, none_i, none3, z, z, z, z, z, z, z, none3)
+        self._n_springs, self._n_joints = len(self._springs[0]), len(self._joints[0])
+
+        self._bodies = _Bodies()
+        self._object_body: list[int] = []  # body index of each object
+        self._pad_body: list[int] = []  # body index of each kinematic box
+        self._added: list[RigidObject] = []
+        for i, o in enumerate(scene.objects):
+            self._add_body(o, scene.object_position(i))
+        self._ground = scene.ground
+        # Contacts of the last step (friction's memory, and the reports).
+        self._contact_keys = np.zeros(0, np.int64)
+        self._contact_slip = np.zeros((0, 3))
+        self._contact_lambda = np.zeros(0)
+        self._contact_force = np.zeros((0, 3))
+        self._contact_index = np.zeros((0, 3), np.int64)
+        self._state_cache: State | None = None
+        self._stats = np.zeros(4)
+        # Per-step work arrays (their sizes change only with the contacts).
+        ns, nj = self._n_springs, self._n_joints
+        self._work_links = (
+            np.zeros((ns, 3)), np.zeros(ns), np.zeros((ns, 6)), np.zeros((nj, 3)),
+            np.zeros((nj, 6)), np.zeros(nj), np.zeros((n, 6)), np.zeros((n_rot, 6)),
+        )  # fmt: skip
+
+    # -- building ----------------------------------------------------------------------------
+    def _add_body(self, o: RigidObject, position: np.ndarray) -> int:
+        shape, half, radius, mass, inertia = _object_body(o)
+        b = self._bodies.add(
+            shape, half, radius, mass, inertia, o.friction, True, position, o.quaternion
+        )
+        self._object_body.append(b)
+        return b
+
+    # -- running -----------------------------------------------------------------------------
+    @property
+    def objects(self) -> tuple[RigidObject, ...]:
+        return (*self.scene.objects, *self._added)
+
+    @property
+    def time(self) -> float:
+        return self._steps * self.scene.dt
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(int(n)):
+            self._step_once()
+        self._state_cache = None
+
+    def _step_once(self) -> None:
+        h = self.scene.dt
+        opts = self.options
+        n, n_rot, bodies = len(self._x), self._n_rot, self._bodies
+        nb = len(bodies)
+        R = np.empty((nb, 3, 3))
+        sv.quat_matrices(bodies.quaternion, R)
+        # Kinematic velocities over this step: the pads' targets (else they hold still).
+        bodies.velocity[~bodies.free] = 0.0
+        for b, (p, q) in bodies.target.items():
+            bodies.velocity[b, :3] = (p - bodies.position[b]) / h
+            turn = (
+                Rotation.from_quat(q, scalar_first=True)
+                * Rotation.from_quat(bodies.quaternion[b], scalar_first=True).inv()
+            )
+            bodies.velocity[b, 3:] = turn.as_rotvec() / h
+        ci, cf = self._find_contacts(R)
+        normal = np.ascontiguousarray(cf[:, 6:9])
+        slip, lam = np.zeros((len(ci), 3)), np.zeros(len(ci))
+        order = np.argsort(self._contact_keys, kind="stable")
+        ct.carry_contacts(
+            ci[:, 3], normal, self._contact_keys[order], self._contact_slip[order],
+            self._contact_lambda[order], slip, lam,
+        )  # fmt: skip
+        contacts = (
+            np.ascontiguousarray(ci[:, 0]), np.ascontiguousarray(ci[:, 1]),
+            np.ascontiguousarray(cf[:, 0:3]), np.ascontiguousarray(ci[:, 2]),
+            np.ascontiguousarray(cf[:, 3:6]), normal, np.ascontiguousarray(cf[:, 9]),
+            np.ascontiguousarray(cf[:, 10]), np.ascontiguousarray(cf[:, 11]), slip, lam,
+        )  # fmt: skip
+
+        # Node rotations at the start of the step, and each joint's relative rotation.
+        if n_rot:
+            Rn = np.empty((n_rot, 3, 3))
+            sv.quat_matrices(self._q, Rn)
+            sv.relative_rotations(self._q, self._joints[0], self._joints[1], Rn, self._joints[10])
+        else:
+            Rn = _NO_ROTATIONS
+        nodes = (
+            h, n_rot, self._node_mass, self._node_drag, self._node_inertia,
+            self._node_angular_drag, self._x, self._node_weight + self._external, Rn,
+        )  # fmt: skip
+        body_mass = np.zeros((nb, 6, 6))
+        for b in range(nb):
+            body_mass[b, :3, :3] = bodies.mass[b] * np.eye(3)
+            body_mass[b, 3:, 3:] = (R[b] * bodies.inertia[b]) @ R[b].T
+        body_force = np.zeros((nb, 6))
+        body_force[:, 2] = -self.scene.gravity * bodies.mass
+
+        # Unknowns: node velocities, node angular velocities, body velocities.
+        u0 = np.concatenate([self._v.ravel(), self._w.ravel(), bodies.velocity.ravel()])
+        free = np.concatenate(
+            [np.repeat(~self._pinned, 3), np.repeat(~self._pinned[:n_rot], 3),
+             np.repeat(bodies.free, 6)]
+        )  # fmt: skip
+        pinned = np.flatnonzero(self._pinned)
+        u0[(3 * pinned[:, None] + np.arange(3)).ravel()] = self._pin_velocity[pinned].ravel()
+        if n_rot:
+            u0[(3 * n + 3 * pinned[:, None] + np.arange(3)).ravel()] = 0.0
+        u = u0.copy()
+        inv_mass = np.concatenate(
+            [np.repeat(1.0 / self._node_mass, 3), np.repeat(1.0 / self._node_inertia, 3),
+             np.repeat(1.0 / bodies.mass, 6)]
+        )  # fmt: skip
+        if nb:
+            body_inv = inv_mass[3 * n + 3 * n_rot :].reshape(nb, 6)
+            body_inv[:, 3:] = 1.0 / bodies.inertia.min(axis=1)[:, None]
+        contact_f = np.zeros((len(ci), 3))
+        work = (*self._work_links, np.zeros((len(ci), 6)), contact_f)
+        settings = (float(opts.tolerance), int(opts.max_newton), int(opts.max_cg))
+        stats = self._stats
+        sv.solve_step(
+            u, u0, free, inv_mass, nodes, self._springs, self._joints, (body_mass, body_force),
+            contacts, work, settings, stats,
+        )  # fmt: skip
+        deepest = ct.finish_contacts(
+            u, h, 3 * n + 3 * n_rot, *contacts[:5], *contacts[5:9], slip, lam
+        )
+        d = self.diagnostics
+        d.steps += 1
+        d.newton_iterations += int(stats[0])
+        d.cg_iterations += int(stats[1])
+        d.unconverged_steps += int(stats[2] == 0.0)
+        d.worst_residual = max(d.worst_residual, float(stats[3]))
+        d.max_penetration = max(d.max_penetration, float(deepest))
+        d.contacts = len(ci)
+        self._contact_keys, self._contact_slip, self._contact_lambda = ci[:, 3].copy(), slip, lam
+        self._contact_force, self._contact_index = contact_f, ci[:, :3].copy()
+
+        # Advance.
+        self._v = u[: 3 * n].reshape(-1, 3).copy()
+        self._x = self._x + h * self._v
+        self._pin_velocity[:] = 0.0
+        if n_rot:
+            self._w = u[3 * n : 3 * n + 3 * n_rot].reshape(-1, 3).copy()
+            sv.integrate_rotations(self._q, self._w, h)
+        if nb:
+            bodies.velocity = u[3 * n + 3 * n_rot :].reshape(-1, 6).copy()
+            bodies.position = bodies.position + h * bodies.velocity[:, :3]
+            sv.integrate_rotations(
+                bodies.quaternion, np.ascontiguousarray(bodies.velocity[:, 3:]), h
+            )
+            for b, (p, q) in bodies.target.items():
+                bodies.position[b], bodies.quaternion[b] = p, q
+            bodies.target = {}
+        self._steps += 1
+
+    def _find_contacts(self, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        b = self._bodies
+        g = self._ground
+        cap = max(64, 2 * len(self._contact_keys))
+        while True:
+            out_i = np.zeros((cap, 4), np.int64)
+            out_f = np.zeros((cap, 12))
+            count = ct.find_contacts(
+                self.scene.dt, self._x, self._v, self._collider, ~self._pinned, self._radius,
+                self._node_mass, float(self.scene.material.friction),
+                b.shape, R, b.position, b.velocity, b.half, b.radius, b.bound, b.mass,
+                b.free, b.mu, g is not None, g.height if g else 0.0, g.friction if g else 0.0,
+                self.options.contact_stiffness, out_i, out_f, cap,
+            )  # fmt: skip
+            if count <= cap:
+                return out_i[:count], out_f[:count]
+            cap = count
+
+    def set_node_forces(self, forces: np.ndarray | None) -> None:
+        """External forces (N, 3) [N] on the nodes at every step until changed; None: none."""
+        if forces is None:
+            self._external = np.zeros_like(self._x)
+            return
+        f = np.array(forces, dtype=float)
+        if f.shape != self._x.shape or not np.isfinite(f).all():
+            raise ParameterError("forces", f"array of shape {f.shape}", "must be finite (N, 3)")
+        self._external = f
+
+    def node_forces(self) -> np.ndarray:
+        return self._external.copy()
+
+    def state(self) -> State:
+        if self._state_cache is None:
+            b = self._bodies
+            objs = self._object_body
+            self._state_cache = State(
+                time=self.time,
+                node_positions=self._x,
+                node_velocities=self._v,
+                node_pinned=self._pinned,
+                object_poses=np.concatenate([b.position[objs], b.quaternion[objs]], axis=1)
+                if objs
+                else np.zeros((0, 7)),
+                object_velocities=b.velocity[objs] if objs else np.zeros((0, 6)),
+            )
+        return self._state_cache
+
+    def _body_contact_forces(self, bodies: list[int]) -> np.ndarray:
+        """(len(bodies), 3) net contact force on each of ``bodies`` over the last step."""
+        out = np.zeros((len(bodies), 3))
+        if not bodies or not len(self._contact_force):
+            return out
+        where = np.full(len(self._bodies), -1)
+        where[bodies] = np.arange(len(bodies))
+        a, bb = self._contact_index[:, 1], self._contact_index[:, 2]
+        f = self._contact_force  # on side A
+        on_a = (a >= 0) & (where[np.maximum(a, 0)] >= 0)
+        np.add.at(out, where[a[on_a]], f[on_a])
+        on_b = (bb >= 0) & (where[np.maximum(bb, 0)] >= 0)
+        np.add.at(out, where[bb[on_b]], -f[on_b])
+        return out
+
+    def contact_forces(self) -> np.ndarray:
+        """(K, 3) net contact force on each object during the last step [N]."""
+        return self._body_contact_forces(self._object_body)
+
+    # -- capabilities: run-time edits and kinematic bodies -------------------------------------
+    def add_object(
+        self, obj: RigidObject, position: tuple[float, float, float] | None = None
+    ) -> int:
+        """Drop a new rigid object into the running simulation (at ``position``, or placed
+        above the mesh and the objects as they are now); ``scene`` stays as it was built."""
+        if not isinstance(obj, (Box, Sphere)):
+            raise ParameterError("object", obj, "must be a Box or a Sphere")
+        if obj.bounciness > 0:
+            raise ParameterError("bounciness", obj.bounciness, "must be 0 in msd (inelastic)")
+        if position is None:
+            s = self.state()
+            tops = [p[2] + o.half_height for p, o in zip(s.object_poses, self.objects, strict=True)]
+            at = place_above(
+                s.node_positions, self._radius, obj, max(tops, default=None), self.scene.drop_gap
+            )
+        else:
+            at = np.asarray(position, dtype=float)
+            if at.shape != (3,) or not np.isfinite(at).all():
+                raise ParameterError("position", position, "must be three finite numbers")
+        self._added.append(obj)
+        self._add_body(obj, at)
+        self._state_cache = None
+        return len(self._object_body) - 1
+
+    def set_node_pinned(self, index: int, pinned: bool) -> None:
+        """Pin a node where it is (it holds still), or release it."""
+        check_index("node", index, len(self._x))
+        if not pinned and self.scene.fixed[index]:
+            raise ParameterError("node", index, "is fixed by the material and cannot be released")
+        self._pinned = self._pinned.copy()
+        self._pinned[index] = bool(pinned)
+        self._v[index] = 0.0
+        self._state_cache = None
+
+    def move_pinned_node(
+        self, index: int, position: np.ndarray | tuple[float, float, float]
+    ) -> None:
+        """Drag a pinned node: it reaches ``position`` over the next step."""
+        check_index("node", index, len(self._x))
+        if not self._pinned[index]:
+            raise ParameterError("node", index, "must be pinned before it can be dragged")
+        p = np.asarray(position, dtype=float)
+        if p.shape != (3,) or not np.isfinite(p).all():
+            raise ParameterError("position", position, "must be three finite numbers")
+        self._pin_velocity[index] = (p - self._x[index]) / self.scene.dt
+
+    def add_kinematic_box(
+        self,
+        half_size: np.ndarray | tuple[float, float, float],
+        position: np.ndarray | tuple[float, float, float],
+        quaternion: np.ndarray | tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
+        friction: float = 1.0,
+        name: str = "pad",
+    ) -> int:
+        """A kinematic box (a gripper pad) that touches nodes and objects; returns its index."""
+        h = np.asarray(half_size, dtype=float)
+        if h.shape != (3,) or not (np.isfinite(h).all() and (h > 0).all()):
+            raise ParameterError("half_size", half_size, "must be three finite numbers > 0")
+        check_positive("friction", friction, allow_zero=True)
+        q = np.asarray(quaternion, dtype=float)
+        b = self._bodies.add(
+            ct.BOX, h, 0.0, 1.0, np.ones(3), friction, False, np.asarray(position, float),
+            q / np.linalg.norm(q),
+        )  # fmt: skip
+        self._pad_body.append(b)
+        return len(self._pad_body) - 1
+
+    def set_kinematic_target(
+        self,
+        index: int,
+        position: np.ndarray | tuple[float, float, float],
+        quaternion: np.ndarray | tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
+    ) -> None:
+        """Where kinematic box ``index`` will be after the next step (it moves there with the
+        implied velocity, so contacts see a moving pad, not a teleport)."""
+        check_index("kinematic box", index, len(self._pad_body))
+        q = np.asarray(quaternion, dtype=float)
+        target = (np.asarray(position, dtype=float), q / np.linalg.norm(q))
+        self._bodies.target[self._pad_body[index]] = target
+
+    def kinematic_poses(self) -> np.ndarray:
+        """(P, 7) poses of the kinematic boxes: position then quaternion (w, x, y, z)."""
+        b, pads = self._bodies, self._pad_body
+        if not pads:
+            return np.zeros((0, 7))
+        return np.concatenate([b.position[pads], b.quaternion[pads]], axis=1)
+
+    def kinematic_contact_forces(self) -> tuple[np.ndarray, list[set[int]]]:
+        """(P, 3) contact force on each kinematic box over the last step [N], and the nodes
+        each one touched (pushing on it) in that step."""
+        forces = self._body_contact_forces(self._pad_body)
+        touched: list[set[int]] = [set() for _ in self._pad_body]
+        if len(self._contact_force):
+            pushing = np.abs(self._contact_force).sum(axis=1) > 0
+            for p, body in enumerate(self._pad_body):
+                mine = (
+                    pushing & (self._contact_index[:, 2] == body) & (self._contact_index[:, 0] >= 0)
+                )
+                touched[p] = set(self._contact_index[mine, 0].tolist())
+        return forces, touched
