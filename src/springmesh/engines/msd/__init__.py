@@ -34,6 +34,7 @@ class Options(EngineOptions):
     """
 
     tolerance: float = 1e-6
+    rtol: float = 0.0
     contact_stiffness: float = 100.0
     max_newton: int = 50
     max_cg: int = 1000

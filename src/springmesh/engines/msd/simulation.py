@@ -270,7 +270,7 @@ class MsdSimulation:
             body_inv[:, 3:] = 1.0 / bodies.inertia.min(axis=1)[:, None]
         contact_f = np.zeros((len(ci), 3))
         work = (*self._work_links, np.zeros((len(ci), 6)), contact_f)
-        settings = (float(opts.tolerance), int(opts.max_newton), int(opts.max_cg))
+        settings = (float(opts.tolerance), float(opts.rtol), int(opts.max_newton), int(opts.max_cg))
         stats = self._stats
         sv.solve_step(
             u, u0, free, inv_mass, nodes, self._springs, self._joints, (body_mass, body_force),

@@ -543,6 +543,7 @@ def preconditioner(h, n_rot, bodies, contacts, work, scratch, node_inv, rot_inv,
 
 @njit
 def precondition(r, z, n, n_rot, node_inv, rot_inv, body_inv, free):
+    """z = P^-1 r (fixed entries 0); returns max |z| [m/s]."""
     for i in range(n):
         w = _sym_mul(node_inv, i, r[3 * i], r[3 * i + 1], r[3 * i + 2])
         z[3 * i], z[3 * i + 1], z[3 * i + 2] = w[0], w[1], w[2]
@@ -558,9 +559,13 @@ def precondition(r, z, n, n_rot, node_inv, rot_inv, body_inv, free):
             for j in range(6):
                 s += body_inv[b, i, j] * r[o + 6 * b + j]
             z[o + 6 * b + i] = s
+    out = 0.0
     for j in range(z.shape[0]):
-        if not free[j]:
+        if free[j]:
+            out = max(out, abs(z[j]))
+        else:
             z[j] = 0.0
+    return out
 
 
 @njit
@@ -570,6 +575,16 @@ def scaled_norm(g, inv_mass, free):
     for j in range(g.shape[0]):
         if free[j]:
             out = max(out, abs(g[j]) * inv_mass[j])
+    return out
+
+
+@njit
+def change(u, u0, free):
+    """max |u_j - u0_j| over the free unknowns: how much the step changes the velocities."""
+    out = 0.0
+    for j in range(u.shape[0]):
+        if free[j]:
+            out = max(out, abs(u[j] - u0[j]))
     return out
 
 
@@ -590,7 +605,7 @@ def solve_step(
     settings = (tol [m/s], max_newton, max_cg); stats[:] = Newton iterations, CG iterations,
     converged (1/0), final residual [m/s].
     """
-    tol, max_newton, max_cg = settings
+    tol, rtol, max_newton, max_cg = settings
     h, n_rot = nodes[0], nodes[1]
     n_nodes = nodes[6].shape[0]
     n = u.shape[0]
@@ -613,22 +628,34 @@ def solve_step(
     )
 
     energy = evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
-    res = scaled_norm(grad, inv_mass, free)
     newton = cg_total = 0
-    while res > tol and newton < max_newton:
-        newton += 1
-        # PCG on H d = -grad, to a hundredth of the residual (or a tenth of the tolerance).
+    res_before = np.inf
+    while True:
+        # The residual as a velocity error: the block-Jacobi correction z = P^-1 (-grad) [m/s]
+        # (grad / m would overstate it by the contact stiffness at a touching node).
         preconditioner(h, n_rot, bodies, contacts, work, scratch, node_inv, rot_inv, body_inv)
         for j in range(n):
             d[j] = 0.0
             r[j] = -grad[j] if free[j] else 0.0
-        precondition(r, z, n_nodes, n_rot, node_inv, rot_inv, body_inv, free)
+        res = precondition(r, z, n_nodes, n_rot, node_inv, rot_inv, body_inv, free)
+        limit = max(tol, rtol * change(u, u0, free))
+        if res <= limit or newton >= max_newton:
+            break
+        if res > 0.25 * res_before:
+            # Slow: a link crossed a kink of its law (a range's end, a limit) since its block
+            # was made. Newton's own blocks at this iterate restore the fast convergence.
+            energy = evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
+            preconditioner(h, n_rot, bodies, contacts, work, scratch, node_inv, rot_inv, body_inv)
+            for j in range(n):
+                r[j] = -grad[j] if free[j] else 0.0
+            res = precondition(r, z, n_nodes, n_rot, node_inv, rot_inv, body_inv, free)
+        res_before = res
+        newton += 1
+        # PCG on H d = -grad, to a hundredth of the residual (or a tenth of the limit).
         q[:] = z
         rz = dot(r, z)
-        target = max(0.01 * res, 0.1 * tol)
+        target = max(0.01 * res, 0.1 * limit)
         for _ in range(max_cg):
-            if scaled_norm(r, inv_mass, free) <= target:
-                break
             cg_total += 1
             hess_mul(q, hp, nodes, springs, joints, bodies, contacts, work, free)
             qhq = dot(q, hp)
@@ -638,7 +665,8 @@ def solve_step(
             for j in range(n):
                 d[j] += alpha * q[j]
                 r[j] -= alpha * hp[j]
-            precondition(r, z, n_nodes, n_rot, node_inv, rot_inv, body_inv, free)
+            if precondition(r, z, n_nodes, n_rot, node_inv, rot_inv, body_inv, free) <= target:
+                break
             rz_new = dot(r, z)
             beta = rz_new / rz
             rz = rz_new
@@ -657,8 +685,12 @@ def solve_step(
             for j in range(n):
                 ut[j] = u[j] + step * d[j]
             e_t = evaluate(ut, u0, nodes, springs, joints, bodies, contacts, work_t, grad_t, False)
-            # (with room for round-off in Phi, a sum of terms of both signs)
-            if e_t <= energy + 1e-4 * step * slope + 1e-13 * (abs(energy) + 1.0):
+            if e_t <= energy + 1e-4 * step * slope:
+                accepted = True
+                break
+            # Within Phi's round-off (a sum of terms of both signs) the energy cannot tell:
+            # the slope can. Still descending at the trial point: no overshoot, accept.
+            if e_t - energy <= 1e-12 * (abs(energy) + 1.0) and dot(grad_t, d) < 0.0:
                 accepted = True
                 break
             step *= 0.5
@@ -669,10 +701,9 @@ def solve_step(
         grad, grad_t = grad_t, grad
         contact_s[:] = cs_t
         contact_f[:] = cf_t
-        res = scaled_norm(grad, inv_mass, free)
     stats[0] = newton
     stats[1] = cg_total
-    stats[2] = 1.0 if res <= tol else 0.0
+    stats[2] = 1.0 if res <= limit else 0.0
     stats[3] = res
 
 

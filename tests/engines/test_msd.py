@@ -1,0 +1,193 @@
+"""The msd engine beyond the contract: its energy and Hessian against finite differences,
+closed forms (a spring's period, a box on a ramp), energy that never rises, and the
+0.5 % agreement with the oracle at rest on small meshes."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import springmesh as sm
+from springmesh import engines, links, oracle
+from springmesh.engines.msd import solver as sv
+from springmesh.experiment import run_scene
+from springmesh.rest import RestCriterion, run_until_rest
+from springmesh.scene import GRAVITY, Box, Ground, Scene
+from tests.helpers import vertical_chain
+
+
+def captured_step(sim):
+    """The arguments of the solver's next step (the problem as the kernels see it)."""
+    seen = {}
+    solve = sv.solve_step
+
+    def spy(*args):
+        seen["args"] = args
+        return solve(*args)
+
+    sv.solve_step = spy
+    try:
+        sim.step(1)
+    finally:
+        sv.solve_step = solve
+    return seen["args"]
+
+
+@pytest.mark.parametrize(
+    "material",
+    [
+        dict(joint="spring", spring_model="axial"),
+        dict(joint="spring", spring_model="unity", tolerance=0.0),
+        dict(joint="configurable"),  # nodes rotate: 6 unknowns each
+        dict(joint="configurable", freeze_rotation=True),
+    ],
+)
+def test_gradient_and_hessian_match_finite_differences(material):
+    top = sm.grid((3, 3), size=(3, 3))
+    mat = sm.Material(node_gravity=True, fixed="none", **material)
+    box = Box(edge=1.0, mass=1.0, position=(0.2, 0.1, 0.9))
+    sim = engines.build(Scene(top, mat, (box,), ground=Ground(height=-0.5)), "msd")
+    sim.step(30)  # the box and the ground are touching: contacts with friction take part
+    u, u0, free, _, nodes, springs, joints, bodies, contacts, work, _, _ = captured_step(sim)
+    assert len(contacts[0]) > 0
+    rng = np.random.default_rng(1)
+    v = u + rng.normal(0, 0.3, len(u))
+    g, tmp = np.zeros(len(u)), np.zeros(len(u))
+
+    def phi(w):
+        return sv.evaluate(w, u0, nodes, springs, joints, bodies, contacts, work, tmp, False)
+
+    sv.evaluate(v, u0, nodes, springs, joints, bodies, contacts, work, g, True)
+    eps = 1e-6
+    num = np.array([(phi(v + eps * e) - phi(v - eps * e)) / (2 * eps) for e in np.eye(len(u))])
+    np.testing.assert_allclose(g, num, atol=1e-7 * np.abs(g).max())
+    # H p against the gradient's change along p, at the point where the blocks were made.
+    p = rng.normal(0, 1, len(u))
+    hp = np.zeros(len(u))
+    sv.hess_mul(p, hp, nodes, springs, joints, bodies, contacts, work, np.ones(len(u), bool))
+    g1, g2 = np.zeros(len(u)), np.zeros(len(u))
+    sv.evaluate(v + eps * p, u0, nodes, springs, joints, bodies, contacts, work, g1, False)
+    sv.evaluate(v - eps * p, u0, nodes, springs, joints, bodies, contacts, work, g2, False)
+    np.testing.assert_allclose(hp, (g1 - g2) / (2 * eps), atol=1e-4 * np.abs(hp).max())
+    assert p @ hp > 0
+
+
+def test_orientation_kernels_agree_with_scipy():
+    rot = Rotation.random(20, random_state=3)
+    q = rot.as_quat(scalar_first=True)
+    R = np.empty((20, 3, 3))
+    sv.quat_matrices(q, R)
+    np.testing.assert_allclose(R, rot.as_matrix(), atol=1e-12)
+    w = np.random.default_rng(0).normal(0, 2, (20, 3))
+    q2 = q.copy()
+    sv.integrate_rotations(q2, w, 0.1)
+    want = Rotation.from_rotvec(0.1 * w) * rot
+    assert np.allclose(np.abs(np.einsum("ij,ij->i", q2, want.as_quat(scalar_first=True))), 1)
+    la, lb = np.arange(10, dtype=np.int64), np.arange(10, 20, dtype=np.int64)
+    theta = np.empty((10, 3))
+    sv.relative_rotations(q, la, lb, R, theta)
+    rel = (rot[lb].inv() * rot[la]).as_rotvec()  # in the parent's frame
+    np.testing.assert_allclose(theta, rot[lb].apply(rel), atol=1e-9)
+
+
+def test_spring_period_is_two_pi_root_m_over_k():
+    m, k = 1.0, 10.0
+    top = vertical_chain(2)
+    mat = sm.Material(k=k, c=0.01, node_mass=m, spring_model="axial", collider_radius=0.1)
+    sim = engines.build(Scene(top, mat, gravity=0.0), "msd")
+    sim.set_node_forces(np.array([[0, 0, 0], [0, 0, -1.0]]))  # pull, then let go
+    sim.step(200)
+    sim.set_node_forces(None)
+    z, t = [], []
+    for _ in range(1500):
+        sim.step(1)
+        z.append(sim.state().node_positions[1, 2])
+        t.append(sim.time)
+    z = np.array(z) - np.mean(z)
+    up = np.flatnonzero((z[:-1] < 0) & (z[1:] >= 0))  # upward zero crossings
+    times = np.array(t)[up] - z[up] * 0.01 / (z[up + 1] - z[up])
+    period = np.diff(times).mean()
+    assert period == pytest.approx(2 * math.pi * math.sqrt(m / k), rel=0.01)
+
+
+def test_mechanical_energy_never_rises_with_damping():
+    top = sm.grid((5, 5), size=(5, 5))
+    mat = sm.Material(k=50.0, c=0.5, node_gravity=True, fixed="edge-xmin", spring_model="axial")
+    sim = engines.build(Scene(top, mat), "msd")
+
+    def energy():
+        s = sim.state()
+        spring = links.spring_terms(top, mat, s.node_positions, hessian=False).energy.sum()
+        kinetic = 0.5 * mat.node_mass * (s.node_velocities**2).sum()
+        return spring + kinetic + mat.node_mass * GRAVITY * s.node_positions[:, 2].sum()
+
+    e = [energy()]
+    for _ in range(150):
+        sim.step(1)
+        e.append(energy())
+    assert np.diff(e).max() <= 1e-9 * abs(e[0]) + 1e-9
+    assert e[-1] < e[0] - 0.1  # it did fall and lose energy
+
+
+def ramp_run(angle_deg: float, mu: float) -> tuple[float, float]:
+    """A box on a kinematic ramp tilted by ``angle_deg`` (it falls towards +x), from rest:
+    (how far it slid down the ramp, its acceleration down the ramp) over 1 s."""
+    a = math.radians(angle_deg)
+    turn = Rotation.from_euler("y", a)
+    q = tuple(turn.as_quat(scalar_first=True))
+    down, normal = turn.apply([1.0, 0, 0]), turn.apply([0, 0, 1.0])
+    centre = np.array([20.0, 0, 0])  # the ramp, far from the (fixed) mesh at the origin
+    box = Box(
+        edge=0.5, mass=2.0, friction=mu, position=tuple(centre + 0.351 * normal), quaternion=q
+    )
+    sim = engines.build(Scene(sm.grid((1, 1)), sm.Material(), (box,)), "msd")
+    sim.add_kinematic_box((3.0, 1.0, 0.1), centre, q, friction=mu)
+    sim.step(30)  # it lands on the ramp
+    p0, v0 = sim.state().object_poses[0, :3].copy(), sim.state().object_velocities[0, :3] @ down
+    sim.step(100)
+    s = sim.state()
+    return float((s.object_poses[0, :3] - p0) @ down), float(s.object_velocities[0, :3] @ down - v0)
+
+
+def test_box_on_a_ramp_rests_below_atan_mu_and_slides_above():
+    mu = 0.5  # atan(0.5) = 26.6 degrees
+    slid, accel = ramp_run(20.0, mu)
+    assert abs(slid) < 1e-4 and abs(accel) < 1e-3  # it sticks: no creep
+    a = math.radians(35.0)
+    slid, accel = ramp_run(35.0, mu)
+    assert accel == pytest.approx(GRAVITY * (math.sin(a) - mu * math.cos(a)), rel=0.03)
+    assert slid > 0.4 * accel
+
+
+@pytest.mark.parametrize("model", ["axial", "unity"])
+def test_sheet_under_gravity_agrees_with_the_oracle(model):
+    top = sm.grid((6, 6), size=(6, 6))
+    mat = sm.Material(k=20.0, c=1.0, node_gravity=True, spring_model=model, tolerance=0.0)
+    scene = Scene(top, mat)
+    sim = engines.build(scene, "msd")
+    run = run_until_rest(sim, RestCriterion(speed=1e-5, max_time=60))
+    assert run.settled, run.reason
+    got = sm.measure.d_mean(top.positions, sim.state().node_positions, scene.fixed)
+    assert got == pytest.approx(oracle.solve(scene).d_mean, rel=0.005)
+
+
+# The cube's edges lie between node rows: a frictionless cube over a row of node spheres is
+# on a ridge and slides off it (the oracle holds it centred). The axial net needs a larger
+# cube to be stable without friction (on a 6 x 6 net a 1.5 m cube tips into a corner).
+@pytest.mark.parametrize(
+    "model, cells, size, edge, mass",
+    [("unity", 6, 6, 1.5, 1.0), ("unity", 8, 20, 6.0, 10.0), ("axial", 8, 20, 6.0, 10.0)],
+)
+def test_d_mean_within_half_a_percent_of_the_oracle_without_friction(
+    model, cells, size, edge, mass
+):
+    top = sm.grid((cells, cells), size=(size, size))
+    mat = sm.Material(spring_model=model, freeze_rotation=True, friction=0.0)
+    scene = Scene(top, mat, (Box(edge=edge, mass=mass, friction=0.0),))
+    result, sim = run_scene(scene, "msd", None, RestCriterion(speed=1e-4))
+    assert result.settled, result.reason
+    assert result.d_mean == pytest.approx(oracle.solve(scene).d_mean, rel=0.005)
+    assert result.contact_force == pytest.approx(mass * GRAVITY, rel=0.005)
+    assert sim.diagnostics.unconverged_steps == 0
+    assert sim.diagnostics.max_penetration < 0.05 * mat.radius(top)
