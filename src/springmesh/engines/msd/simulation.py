@@ -171,6 +171,7 @@ class MsdSimulation:
         self._contact_index = np.zeros((0, 3), np.int64)
         self._state_cache: State | None = None
         self._stats = np.zeros(4)
+        self._last_change: np.ndarray | None = None  # u - u0 of the last step
         # Per-step work arrays (their sizes change only with the contacts).
         ns, nj = self._n_springs, self._n_joints
         self._work_links = (
@@ -261,6 +262,11 @@ class MsdSimulation:
         if n_rot:
             u0[(3 * n + 3 * pinned[:, None] + np.arange(3)).ravel()] = 0.0
         u = u0.copy()
+        last = self._last_change
+        if last is not None and len(last) == len(u):
+            # The first guess: the last step's velocity change again (the motion is smooth
+            # where it is damped; a guess never changes the answer, only the work).
+            u[free] += last[free]
         inv_mass = np.concatenate(
             [np.repeat(1.0 / self._node_mass, 3), np.repeat(1.0 / self._node_inertia, 3),
              np.repeat(1.0 / bodies.mass, 6)]
@@ -291,6 +297,7 @@ class MsdSimulation:
         self._contact_force, self._contact_index = contact_f, ci[:, :3].copy()
 
         # Advance.
+        self._last_change = u - u0
         self._v = u[: 3 * n].reshape(-1, 3).copy()
         self._x = self._x + h * self._v
         self._pin_velocity[:] = 0.0
