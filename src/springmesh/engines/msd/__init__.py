@@ -24,11 +24,14 @@ CAPABILITIES = ("runtime-edits", "kinematic-bodies")
 class Options(EngineOptions):
     """msd options.
 
-    - ``tolerance``: a step is solved when every unknown's residual, as a velocity, is below
-      this [m/s] (at rest: the static force residual is tolerance * m / dt).
+    - ``tolerance``: a step is solved when every unknown's residual, as a velocity (its
+      block-Jacobi correction), is below this [m/s]; at rest the force left on a node is
+      about tolerance * (its mass + dt * its dampers) / dt.
     - ``contact_stiffness``: a contact's penalty stiffness in units of the pair's reduced
       mass over dt^2 (100: a contact 100x stiffer than one step's inertia; the penetration
       under a load is about load / stiffness).
+    - ``rtol``: or below rtol times the step's largest velocity change (0: the absolute
+      tolerance only).
     - ``max_newton`` and ``max_cg``: iteration caps; a step that hits them is counted as
       unconverged (``diagnostics``), never silently accepted as exact.
     """
@@ -41,16 +44,16 @@ class Options(EngineOptions):
 
     def __post_init__(self) -> None:
         check_positive("tolerance", self.tolerance)
+        check_positive("rtol", self.rtol, allow_zero=True)
         check_positive("contact_stiffness", self.contact_stiffness)
         check_int("max_newton", self.max_newton, 1)
         check_int("max_cg", self.max_cg, 1)
 
 
 def version() -> str:
-    from springmesh import __version__
-
+    """The version of the package the kernels are compiled with (the solver is springmesh's)."""
     try:
-        return f"{__version__} (numba {_dist_version(PACKAGE)})"
+        return _dist_version(PACKAGE)
     except PackageNotFoundError:  # pragma: no cover - only without the package
         return "not installed"
 
