@@ -37,6 +37,9 @@ class Result:
     load_mass: float
     engine: str
     engine_options: dict[str, Any]
+    # The engine's own account of the run, where it keeps one (msd: iterations, steps that did
+    # not converge, the deepest penetration); None for engines that keep none.
+    diagnostics: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -73,6 +76,12 @@ def run_scene(
     build_time = time.perf_counter() - t0
 
     run = run_until_rest(sim, c, stop=_lost_reason)
+    diagnostics = getattr(sim, "diagnostics", None)
+    diagnostics = diagnostics.to_dict() if diagnostics is not None else None
+    reason = run.reason
+    if diagnostics and diagnostics.get("unconverged_steps"):
+        # A result the solver cannot fully vouch for says so where the reason is read.
+        reason += f" ({diagnostics['unconverged_steps']} steps above the solver's tolerance)"
     top = scene.topology
     state = sim.state()
     pos = state.node_positions
@@ -83,7 +92,7 @@ def run_scene(
         d_mean=dm,
         k_eq=measure.k_eq(mass, dm, scene.gravity) if mass else float("inf"),
         settled=run.settled,
-        reason=run.reason,
+        reason=reason,
         sim_time=run.sim_time,
         steps=run.steps,
         wall_time=run.wall_time,
@@ -95,5 +104,6 @@ def run_scene(
         load_mass=mass,
         engine=sim.engine,
         engine_options=sim.options.to_dict(),
+        diagnostics=diagnostics,
     )
     return result, sim
