@@ -172,6 +172,8 @@ class MsdSimulation:
         self._state_cache: State | None = None
         self._stats = np.zeros(4)
         self._last_change: np.ndarray | None = None  # u - u0 of the last step
+        self._layout_cache: tuple | None = None  # see _layout
+        self._node_force = self._node_weight.copy()  # weight + external forces
         # Per-step work arrays (their sizes change only with the contacts).
         ns, nj = self._n_springs, self._n_joints
         self._work_links = (
@@ -242,7 +244,7 @@ class MsdSimulation:
             Rn = _NO_ROTATIONS
         nodes = (
             h, n_rot, self._node_mass, self._node_drag, self._node_inertia,
-            self._node_angular_drag, self._x, self._node_weight + self._external, Rn,
+            self._node_angular_drag, self._x, self._node_force, Rn,
         )  # fmt: skip
         body_mass = np.zeros((nb, 6, 6))
         for b in range(nb):
@@ -252,28 +254,16 @@ class MsdSimulation:
         body_force[:, 2] = -self.scene.gravity * bodies.mass
 
         # Unknowns: node velocities, node angular velocities, body velocities.
+        free, inv_mass, pinned_dofs, pinned_rot_dofs = self._layout()
         u0 = np.concatenate([self._v.ravel(), self._w.ravel(), bodies.velocity.ravel()])
-        free = np.concatenate(
-            [np.repeat(~self._pinned, 3), np.repeat(~self._pinned[:n_rot], 3),
-             np.repeat(bodies.free, 6)]
-        )  # fmt: skip
-        pinned = np.flatnonzero(self._pinned)
-        u0[(3 * pinned[:, None] + np.arange(3)).ravel()] = self._pin_velocity[pinned].ravel()
-        if n_rot:
-            u0[(3 * n + 3 * pinned[:, None] + np.arange(3)).ravel()] = 0.0
+        u0[pinned_dofs] = self._pin_velocity.ravel()[pinned_dofs]
+        u0[pinned_rot_dofs] = 0.0
         u = u0.copy()
         last = self._last_change
         if last is not None and len(last) == len(u):
             # The first guess: the last step's velocity change again (the motion is smooth
             # where it is damped; a guess never changes the answer, only the work).
-            u[free] += last[free]
-        inv_mass = np.concatenate(
-            [np.repeat(1.0 / self._node_mass, 3), np.repeat(1.0 / self._node_inertia, 3),
-             np.repeat(1.0 / bodies.mass, 6)]
-        )  # fmt: skip
-        if nb:
-            body_inv = inv_mass[3 * n + 3 * n_rot :].reshape(nb, 6)
-            body_inv[:, 3:] = 1.0 / bodies.inertia.min(axis=1)[:, None]
+            u += np.where(free, last, 0.0)
         contact_f = np.zeros((len(ci), 3))
         work = (*self._work_links, np.zeros((len(ci), 6)), contact_f)
         settings = (float(opts.tolerance), float(opts.rtol), int(opts.max_newton), int(opts.max_cg))
@@ -315,6 +305,26 @@ class MsdSimulation:
             bodies.target = {}
         self._steps += 1
 
+    def _layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Which unknowns are free, their inverse masses (the fallback descent's scale), and
+        the pinned nodes' unknowns; kept until a pin or a body changes them."""
+        if self._layout_cache is None:
+            n, n_rot, b = len(self._x), self._n_rot, self._bodies
+            free = np.concatenate(
+                [np.repeat(~self._pinned, 3), np.repeat(~self._pinned[:n_rot], 3),
+                 np.repeat(b.free, 6)]
+            )  # fmt: skip
+            moments = b.inertia.min(axis=1) if len(b) else np.zeros(0)
+            inv_mass = np.concatenate(
+                [np.repeat(1.0 / self._node_mass, 3), np.repeat(1.0 / self._node_inertia, 3),
+                 (1.0 / np.stack([b.mass] * 3 + [moments] * 3, axis=1)).ravel()]
+            )  # fmt: skip
+            pinned = np.flatnonzero(self._pinned)
+            dofs = (3 * pinned[:, None] + np.arange(3)).ravel()
+            rot = 3 * n + dofs if n_rot else np.zeros(0, np.int64)
+            self._layout_cache = (free, inv_mass, dofs, rot)
+        return self._layout_cache
+
     def _find_contacts(self, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         b = self._bodies
         g = self._ground
@@ -337,11 +347,13 @@ class MsdSimulation:
         """External forces (N, 3) [N] on the nodes at every step until changed; None: none."""
         if forces is None:
             self._external = np.zeros_like(self._x)
+            self._node_force = self._node_weight.copy()
             return
         f = np.array(forces, dtype=float)
         if f.shape != self._x.shape or not np.isfinite(f).all():
             raise ParameterError("forces", f"array of shape {f.shape}", "must be finite (N, 3)")
         self._external = f
+        self._node_force = self._node_weight + f
 
     def node_forces(self) -> np.ndarray:
         return self._external.copy()
@@ -403,7 +415,7 @@ class MsdSimulation:
                 raise ParameterError("position", position, "must be three finite numbers")
         self._added.append(obj)
         self._add_body(obj, at)
-        self._state_cache = None
+        self._state_cache = self._layout_cache = None
         return len(self._object_body) - 1
 
     def set_node_pinned(self, index: int, pinned: bool) -> None:
@@ -414,7 +426,7 @@ class MsdSimulation:
         self._pinned = self._pinned.copy()
         self._pinned[index] = bool(pinned)
         self._v[index] = 0.0
-        self._state_cache = None
+        self._state_cache = self._layout_cache = None
 
     def move_pinned_node(
         self, index: int, position: np.ndarray | tuple[float, float, float]
@@ -447,6 +459,7 @@ class MsdSimulation:
             q / np.linalg.norm(q),
         )  # fmt: skip
         self._pad_body.append(b)
+        self._layout_cache = None
         return len(self._pad_body) - 1
 
     def set_kinematic_target(
