@@ -13,7 +13,8 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from springmesh.scene import RigidObject, Scene
+from springmesh.errors import ParameterError, check_index, check_positive
+from springmesh.scene import Box, RigidObject, Scene, Sphere, place_above
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -145,3 +146,63 @@ def capabilities_of(sim_or_class: Any) -> tuple[str, ...]:
         if all(callable(getattr(sim_or_class, m, None)) for m in methods):
             out.append(name)
     return tuple(out)
+
+
+# -- the arguments every engine checks the same way ------------------------------------------
+def check_point(name: str, value: Any) -> np.ndarray:
+    """Three finite numbers (a position) as a float array."""
+    p = np.asarray(value, dtype=float)
+    if p.shape != (3,) or not np.isfinite(p).all():
+        raise ParameterError(name, value, "must be three finite numbers")
+    return p
+
+
+def check_quaternion(value: Any) -> np.ndarray:
+    """Four finite numbers (w, x, y, z), not all zero, normalised."""
+    q = np.asarray(value, dtype=float)
+    if q.shape != (4,) or not np.isfinite(q).all() or not np.linalg.norm(q) > 0:
+        raise ParameterError("quaternion", value, "must be four finite numbers (w, x, y, z)")
+    return q / np.linalg.norm(q)
+
+
+def check_node_forces(forces: Any, n_nodes: int) -> np.ndarray:
+    """External node forces: a finite (N, 3) array."""
+    f = np.array(forces, dtype=float)
+    if f.shape != (n_nodes, 3) or not np.isfinite(f).all():
+        raise ParameterError("forces", f"array of shape {f.shape}", "must be finite (N, 3)")
+    return f
+
+
+def check_pad(half_size: Any, friction: float) -> np.ndarray:
+    """A kinematic box's half sizes (three finite numbers > 0) and friction (>= 0)."""
+    h = np.asarray(half_size, dtype=float)
+    if h.shape != (3,) or not (np.isfinite(h).all() and (h > 0).all()):
+        raise ParameterError("half_size", half_size, "must be three finite numbers > 0")
+    check_positive("friction", friction, allow_zero=True)
+    return h
+
+
+def check_pin_edit(sim: Simulation, index: int, pinned: bool | None = None) -> int:
+    """A node index for set_node_pinned (``pinned`` given) or move_pinned_node (None)."""
+    s = sim.state()
+    check_index("node", index, len(s.node_pinned))
+    if pinned is None and not s.node_pinned[index]:
+        raise ParameterError("node", index, "must be pinned before it can be dragged")
+    if pinned is False and sim.scene.fixed[index]:
+        raise ParameterError("node", index, "is fixed by the material and cannot be released")
+    return int(index)
+
+
+def drop_position(
+    sim: Simulation, obj: RigidObject, position: tuple[float, float, float] | None
+) -> np.ndarray:
+    """Where add_object puts ``obj``: at ``position``, or placed above the mesh and the
+    objects as they are now (scene.place_above, the one placement rule)."""
+    if not isinstance(obj, (Box, Sphere)):
+        raise ParameterError("object", obj, "must be a Box or a Sphere")
+    if position is not None:
+        return check_point("position", position)
+    s = sim.state()
+    tops = [p[2] + o.half_height for p, o in zip(s.object_poses, sim.objects, strict=True)]
+    r = sim.scene.material.radius(sim.scene.topology)
+    return place_above(s.node_positions, r, obj, max(tops, default=None), sim.scene.drop_gap)

@@ -24,9 +24,17 @@ from springmesh import links
 from springmesh.engines.msd import Options
 from springmesh.engines.msd import contacts as ct
 from springmesh.engines.msd import solver as sv
-from springmesh.engines.protocol import State
-from springmesh.errors import ParameterError, check_index, check_positive
-from springmesh.scene import Box, RigidObject, Scene, Sphere, place_above
+from springmesh.engines.protocol import (
+    State,
+    check_node_forces,
+    check_pad,
+    check_pin_edit,
+    check_point,
+    check_quaternion,
+    drop_position,
+)
+from springmesh.errors import ParameterError, check_index
+from springmesh.scene import Box, RigidObject, Scene
 
 
 @dataclasses.dataclass
@@ -349,9 +357,7 @@ class MsdSimulation:
             self._external = np.zeros_like(self._x)
             self._node_force = self._node_weight.copy()
             return
-        f = np.array(forces, dtype=float)
-        if f.shape != self._x.shape or not np.isfinite(f).all():
-            raise ParameterError("forces", f"array of shape {f.shape}", "must be finite (N, 3)")
+        f = check_node_forces(forces, len(self._x))
         self._external = f
         self._node_force = self._node_weight + f
 
@@ -399,20 +405,9 @@ class MsdSimulation:
     ) -> int:
         """Drop a new rigid object into the running simulation (at ``position``, or placed
         above the mesh and the objects as they are now); ``scene`` stays as it was built."""
-        if not isinstance(obj, (Box, Sphere)):
-            raise ParameterError("object", obj, "must be a Box or a Sphere")
+        at = drop_position(self, obj, position)
         if obj.bounciness > 0:
             raise ParameterError("bounciness", obj.bounciness, "must be 0 in msd (inelastic)")
-        if position is None:
-            s = self.state()
-            tops = [p[2] + o.half_height for p, o in zip(s.object_poses, self.objects, strict=True)]
-            at = place_above(
-                s.node_positions, self._radius, obj, max(tops, default=None), self.scene.drop_gap
-            )
-        else:
-            at = np.asarray(position, dtype=float)
-            if at.shape != (3,) or not np.isfinite(at).all():
-                raise ParameterError("position", position, "must be three finite numbers")
         self._added.append(obj)
         self._add_body(obj, at)
         self._state_cache = self._layout_cache = None
@@ -420,9 +415,7 @@ class MsdSimulation:
 
     def set_node_pinned(self, index: int, pinned: bool) -> None:
         """Pin a node where it is (it holds still), or release it."""
-        check_index("node", index, len(self._x))
-        if not pinned and self.scene.fixed[index]:
-            raise ParameterError("node", index, "is fixed by the material and cannot be released")
+        check_pin_edit(self, index, bool(pinned))
         self._pinned = self._pinned.copy()
         self._pinned[index] = bool(pinned)
         self._v[index] = 0.0
@@ -432,12 +425,8 @@ class MsdSimulation:
         self, index: int, position: np.ndarray | tuple[float, float, float]
     ) -> None:
         """Drag a pinned node: it reaches ``position`` over the next step."""
-        check_index("node", index, len(self._x))
-        if not self._pinned[index]:
-            raise ParameterError("node", index, "must be pinned before it can be dragged")
-        p = np.asarray(position, dtype=float)
-        if p.shape != (3,) or not np.isfinite(p).all():
-            raise ParameterError("position", position, "must be three finite numbers")
+        check_pin_edit(self, index)
+        p = check_point("position", position)
         self._pin_velocity[index] = (p - self._x[index]) / self.scene.dt
 
     def add_kinematic_box(
@@ -449,15 +438,9 @@ class MsdSimulation:
         name: str = "pad",
     ) -> int:
         """A kinematic box (a gripper pad) that touches nodes and objects; returns its index."""
-        h = np.asarray(half_size, dtype=float)
-        if h.shape != (3,) or not (np.isfinite(h).all() and (h > 0).all()):
-            raise ParameterError("half_size", half_size, "must be three finite numbers > 0")
-        check_positive("friction", friction, allow_zero=True)
-        q = np.asarray(quaternion, dtype=float)
-        b = self._bodies.add(
-            ct.BOX, h, 0.0, 1.0, np.ones(3), friction, False, np.asarray(position, float),
-            q / np.linalg.norm(q),
-        )  # fmt: skip
+        h = check_pad(half_size, friction)
+        at, q = check_point("position", position), check_quaternion(quaternion)
+        b = self._bodies.add(ct.BOX, h, 0.0, 1.0, np.ones(3), friction, False, at, q)
         self._pad_body.append(b)
         self._layout_cache = None
         return len(self._pad_body) - 1
@@ -471,8 +454,7 @@ class MsdSimulation:
         """Where kinematic box ``index`` will be after the next step (it moves there with the
         implied velocity, so contacts see a moving pad, not a teleport)."""
         check_index("kinematic box", index, len(self._pad_body))
-        q = np.asarray(quaternion, dtype=float)
-        target = (np.asarray(position, dtype=float), q / np.linalg.norm(q))
+        target = (check_point("position", position), check_quaternion(quaternion))
         self._bodies.target[self._pad_body[index]] = target
 
     def kinematic_poses(self) -> np.ndarray:

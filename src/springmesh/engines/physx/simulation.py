@@ -20,9 +20,17 @@ import numpy as np
 
 from springmesh import links
 from springmesh.engines.physx import PROFILES, Options
-from springmesh.engines.protocol import State
-from springmesh.errors import ParameterError, check_index, check_positive
-from springmesh.scene import Box, RigidObject, Scene, Sphere, place_above
+from springmesh.engines.protocol import (
+    State,
+    check_node_forces,
+    check_pad,
+    check_pin_edit,
+    check_point,
+    check_quaternion,
+    drop_position,
+)
+from springmesh.errors import check_index
+from springmesh.scene import Box, RigidObject, Scene, Sphere
 
 with warnings.catch_warnings():  # SAPIEN's renderer looks for Vulkan; physics needs none
     warnings.filterwarnings("ignore", message="Failed to find system libvulkan")
@@ -235,9 +243,7 @@ class PhysxSimulation:
         if forces is None:
             self._node_forces = None
             return
-        f = np.array(forces, dtype=float)
-        if f.shape != (len(self.nodes), 3) or not np.isfinite(f).all():
-            raise ParameterError("forces", f"array of shape {f.shape}", "must be finite (N, 3)")
+        f = check_node_forces(forces, len(self.nodes))
         on = np.flatnonzero(np.abs(f).sum(axis=1) > 0)
         for i in on:
             self.nodes[i].wake_up()
@@ -292,10 +298,8 @@ class PhysxSimulation:
         name: str = "pad",
     ) -> int:
         """A kinematic box (a gripper pad) that touches nodes and objects; returns its index."""
-        h = np.asarray(half_size, dtype=float)
-        if h.shape != (3,) or not (np.isfinite(h).all() and (h > 0).all()):
-            raise ParameterError("half_size", half_size, "must be three finite numbers > 0")
-        check_positive("friction", friction, allow_zero=True)
+        h = check_pad(half_size, friction)
+        at, q = check_point("position", position), check_quaternion(quaternion)
         shape = px.PhysxCollisionShapeBox(h.tolist(), px.PhysxMaterial(friction, friction, 0.0))
         self._configure_shape(shape, OTHER_GROUPS)  # "other" groups: it meets the nodes
         body = px.PhysxRigidDynamicComponent()
@@ -306,7 +310,7 @@ class PhysxSimulation:
         entity = sapien.Entity()
         entity.name = name
         entity.add_component(body)
-        entity.set_pose(sapien.Pose(np.asarray(position, float), np.asarray(quaternion, float)))
+        entity.set_pose(sapien.Pose(at, q))
         self._scene.add_entity(entity)
         kin = self.kinematics
         kin.append(body)
@@ -322,8 +326,9 @@ class PhysxSimulation:
     ) -> None:
         """Where kinematic box ``index`` will be after the next step (PhysX moves it there
         with the implied velocity, so contacts see a moving pad, not a teleport)."""
-        body = self.kinematics[index]
-        body.kinematic_target = sapien.Pose(np.asarray(position, float), np.asarray(quaternion))
+        body = self.kinematics[check_index("kinematic box", index, len(self.kinematics))]
+        at, q = check_point("position", position), check_quaternion(quaternion)
+        body.kinematic_target = sapien.Pose(at, q)
 
     def kinematic_poses(self) -> np.ndarray:
         """(P, 7) poses of the kinematic boxes: position then quaternion (w, x, y, z)."""
@@ -369,17 +374,7 @@ class PhysxSimulation:
     ) -> int:
         """Drop a new rigid object into the running simulation (at ``position``, or placed
         above the mesh and the objects as they are now); ``scene`` stays as it was built."""
-        if not isinstance(obj, (Box, Sphere)):
-            raise ParameterError("object", obj, "must be a Box or a Sphere")
-        if position is None:
-            s = self.state()
-            tops = [p[2] + o.half_height for p, o in zip(s.object_poses, self.objects, strict=True)]
-            r = self.scene.material.radius(self.scene.topology)
-            at = place_above(s.node_positions, r, obj, max(tops, default=None), self.scene.drop_gap)
-        else:
-            at = np.asarray(position, dtype=float)
-            if at.shape != (3,) or not np.isfinite(at).all():
-                raise ParameterError("position", position, "must be three finite numbers")
+        at = drop_position(self, obj, position)
         self._added.append(obj)
         self.bodies.append(self._add_object(obj, at))
         self._rows = self._pack_rows()
@@ -388,10 +383,8 @@ class PhysxSimulation:
 
     def set_node_pinned(self, index: int, pinned: bool) -> None:
         """Pin (kinematic, held where it is) or release a node at run time."""
-        check_index("node", index, len(self.nodes))
+        check_pin_edit(self, index, bool(pinned))
         body = self.nodes[index]
-        if not pinned and self.scene.fixed[index]:
-            raise ParameterError("node", index, "is fixed by the material and cannot be released")
         if self._pinned[index] == bool(pinned):
             return
         body.kinematic = bool(pinned)
@@ -404,10 +397,5 @@ class PhysxSimulation:
         self, index: int, position: np.ndarray | tuple[float, float, float]
     ) -> None:
         """Drag a pinned node: it reaches ``position`` over the next step."""
-        check_index("node", index, len(self.nodes))
-        if not self._pinned[index]:
-            raise ParameterError("node", index, "must be pinned before it can be dragged")
-        p = np.asarray(position, dtype=float)
-        if p.shape != (3,) or not np.isfinite(p).all():
-            raise ParameterError("position", position, "must be three finite numbers")
-        self.nodes[index].kinematic_target = sapien.Pose(p)
+        check_pin_edit(self, index)
+        self.nodes[index].kinematic_target = sapien.Pose(check_point("position", position))
