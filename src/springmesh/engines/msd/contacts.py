@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from springmesh.engines.msd.solver import SKIN, WORLD, njit, point_velocity
+from springmesh.engines.msd.solver import contact_motion, njit
 
 BOX, SPHERE = 0, 1
 KEY_STRIDE = 1 << 24  # contact key = side A code * stride + side B code (B: body + 1, world 0)
@@ -227,12 +227,10 @@ def finish_contacts(
     normal force, and the deepest penetration."""
     deepest = 0.0
     for ci in range(c_node.shape[0]):
-        ua = point_velocity(u, body_off, c_node[ci], c_body_a[ci], c_arm_a, ci)
-        ub = point_velocity(u, body_off, WORLD, c_body_b[ci], c_arm_b, ci)
-        dx, dy, dz = h * (ua[0] - ub[0]), h * (ua[1] - ub[1]), h * (ua[2] - ub[2])
+        dx, dy, dz, dn, gap = contact_motion(
+            u, h, body_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap
+        )
         nx, ny, nz = c_normal[ci, 0], c_normal[ci, 1], c_normal[ci, 2]
-        dn = nx * dx + ny * dy + nz * dz
-        gap = c_gap[ci] + dn + SKIN
         cap = c_mu[ci] * lam[ci] / c_kappa[ci]
         tx, ty, tz = (
             slip[ci, 0] + dx - dn * nx,

@@ -116,6 +116,19 @@ def point_velocity(u, body_off, node, body, arm, k):
 
 
 @njit(inline="always")
+def contact_motion(
+    u, h, body_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap
+):
+    """Contact ci over the step: relative displacement h u_rel (3), its normal part, and the
+    gap at the end of the step (linear in u; a penetration under SKIN does not count)."""
+    ua = point_velocity(u, body_off, c_node[ci], c_body_a[ci], c_arm_a, ci)
+    ub = point_velocity(u, body_off, WORLD, c_body_b[ci], c_arm_b, ci)
+    dx, dy, dz = h * (ua[0] - ub[0]), h * (ua[1] - ub[1]), h * (ua[2] - ub[2])
+    dn = c_normal[ci, 0] * dx + c_normal[ci, 1] * dy + c_normal[ci, 2] * dz
+    return dx, dy, dz, dn, c_gap[ci] + dn + SKIN
+
+
+@njit(inline="always")
 def _add_to_side(g, body_off, node, body, arm, k, fx, fy, fz, sign):
     """g += sign J^T f for a contact side (a node: f; a body: f and r x f)."""
     if node >= 0:
@@ -379,12 +392,10 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
         c_lambda,
     ) = contacts
     for ci in range(c_node.shape[0]):
-        ua = point_velocity(u, body_off, c_node[ci], c_body_a[ci], c_arm_a, ci)
-        ub = point_velocity(u, body_off, WORLD, c_body_b[ci], c_arm_b, ci)
-        dx, dy, dz = h * (ua[0] - ub[0]), h * (ua[1] - ub[1]), h * (ua[2] - ub[2])
+        dx, dy, dz, dn, gap = contact_motion(
+            u, h, body_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap
+        )
         nx, ny, nz = c_normal[ci, 0], c_normal[ci, 1], c_normal[ci, 2]
-        dn = nx * dx + ny * dy + nz * dz
-        gap = c_gap[ci] + dn + SKIN
         kap = c_kappa[ci]
         fx = fy = fz = 0.0
         s0 = s1 = s2 = s3 = s4 = s5 = 0.0
