@@ -191,3 +191,19 @@ def test_d_mean_within_half_a_percent_of_the_oracle_without_friction(
     assert result.contact_force == pytest.approx(mass * GRAVITY, rel=0.005)
     assert sim.diagnostics.unconverged_steps == 0
     assert sim.diagnostics.max_penetration < 0.05 * mat.radius(top)
+
+
+def test_fig4_cloth_is_stable_at_the_papers_step_and_settles_on_the_oracle():
+    # k = 1000, c = 100 on 0.01 kg nodes: dt sqrt(k_node / m) ~ 10 and dt c_node / m ~ 1000,
+    # far beyond explicit Euler; PhysX's PGS settles this sheet with 5x the oracle's sag.
+    top = sm.grid((10, 10), size=(5, 5))
+    mat = sm.Material(k=1000.0, c=100.0, fixed="edge-xmin", node_gravity=True, freeze_rotation=True)
+    scene = Scene(top, mat)
+    sim = engines.build(scene, "msd")
+    run = run_until_rest(sim, RestCriterion(max_time=30))
+    assert run.settled, run.reason
+    tip = np.isclose(top.positions[:, 0], top.positions[:, 0].max())
+    sag = -(sim.state().node_positions[tip, 2] - top.positions[tip, 2]).mean()
+    want = -(oracle.solve(scene).positions[tip, 2] - top.positions[tip, 2]).mean()
+    assert sag == pytest.approx(want, rel=0.005)
+    assert sim.diagnostics.unconverged_steps == 0
