@@ -95,14 +95,16 @@ def test_help_and_console_script():
 
 
 def test_engines_lists_each_engine_with_its_capabilities(capsys):
-    from springmesh.engines import ENGINES
+    from springmesh.engines import ENGINES, engine_module
 
     code, out, _ = run(capsys, "engines", "--json")
     rows = json.loads(out)
     assert code == 0 and [r["engine"] for r in rows] == list(ENGINES)
     physx = rows[0]
     assert physx["options"] == {"profile": "unity"} and physx["version"]
-    assert set(physx["capabilities"]) == {"runtime-edits", "kinematic-bodies"}
+    assert {"runtime-edits", "kinematic-bodies", "tearing"} <= set(physx["capabilities"])
+    for row in rows:
+        assert row["capabilities"] == list(engine_module(row["engine"]).CAPABILITIES)
 
 
 def test_simulate_names_its_engine_and_options(capsys):

@@ -98,3 +98,29 @@ def test_anchor_error_follows_the_parent_rotation():
     q[:] = [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]
     e = links.anchor_error(top, top.positions, q)
     assert np.linalg.norm(e, axis=1).min() > 0.5
+
+
+def test_link_strain_by_model_and_tearing():
+    top = sm.grid((1, 1))
+    p = top.positions.copy()
+    p[1, 0] += 0.1  # node 1 moves 0.1 along x
+    x_link = np.flatnonzero((top.links == [0, 1]).all(axis=1))[0]
+    r = top.rest_length[x_link]
+    axial = links.link_strain(top, sm.Material(spring_model="axial"), p)
+    assert axial[x_link] == pytest.approx(0.1 / r)
+    unity = links.link_strain(top, sm.Material(spring_model="unity"), p)
+    assert unity[x_link] == pytest.approx(0.1 / r)
+    cj = links.link_strain(top, sm.Material(joint="configurable"), p)
+    assert cj[x_link] == pytest.approx(0.1 / r)
+    k, c = links.strain_coefficients(
+        np.array([10.0]), np.array([1.0]), np.array([0.5]),
+        sm.Material(strain_stiffening=4.0, strain_damping=2.0),
+    )  # fmt: skip
+    assert k[0] == pytest.approx(10 + (0.5 * 4) ** 2) and c[0] == pytest.approx(1 + 1.0)
+    mat = sm.Material(spring_model="axial", break_strain=0.05 / r)
+    t = links.torn(top, mat, p)
+    np.testing.assert_array_equal(t, links.link_strain(top, mat, p) > 0.05 / r)
+    assert t[x_link] and not t.all()
+    by_force = links.torn(top, sm.Material(spring_model="axial", break_force=0.5), p)
+    np.testing.assert_array_equal(by_force, links.static_force(top, mat, p, model="axial") > 0.5)
+    assert not links.torn(top, sm.Material(), p).any()

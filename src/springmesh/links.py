@@ -305,3 +305,51 @@ def static_force(
     else:
         terms = spring_terms(top, material, positions, model, hessian=False)
     return np.linalg.norm(terms.grad, axis=1)
+
+
+# -- strain-dependent links and tearing (the original's stiffening material) ------------------
+def link_strain(
+    top: Topology,
+    material: Material,
+    positions: np.ndarray,
+    quaternions: np.ndarray | None = None,
+) -> np.ndarray:
+    """(M,) strain of each link: the stretch of its law's variable over its rest length.
+
+    axial: (|d| - r) / r; unity: |d - d0| / r (the anchors' separation); configurable:
+    |e| / r (the anchor error)."""
+    r = np.asarray(top.rest_length, dtype=float)
+    model = model_of(material)
+    if model == "axial":
+        d = np.linalg.norm(link_vectors(top.links, positions), axis=1)
+        return (d - r) / r
+    if model == "unity":
+        w = link_vectors(top.links, positions) - link_vectors(top.links, top.positions)
+        return np.linalg.norm(w, axis=1) / r
+    return np.linalg.norm(anchor_error(top, positions, quaternions), axis=1) / r
+
+
+def strain_coefficients(
+    k0: np.ndarray, c0: np.ndarray, strain: np.ndarray, material: Material
+) -> tuple[np.ndarray, np.ndarray]:
+    """The original's strain-dependent coefficients: k = k0 + (strain alpha)^2 and
+    c = c0 + (strain beta)^2 (alpha, beta: the material's strain_stiffening and
+    strain_damping)."""
+    a, b = material.strain_stiffening, material.strain_damping
+    return k0 + (strain * a) ** 2, c0 + (strain * b) ** 2
+
+
+def torn(
+    top: Topology,
+    material: Material,
+    positions: np.ndarray,
+    quaternions: np.ndarray | None = None,
+) -> np.ndarray:
+    """(M,) bool: the links whose strain passes ``break_strain`` or whose static force passes
+    ``break_force`` at ``positions`` (none if the material does not tear)."""
+    out = np.zeros(top.n_links, bool)
+    if material.break_strain is not None:
+        out |= link_strain(top, material, positions, quaternions) > material.break_strain
+    if material.break_force is not None:
+        out |= static_force(top, material, positions, quaternions) > material.break_force
+    return out

@@ -52,6 +52,13 @@ class Material:
     layer_increment: float = 0.0  # added to k (and k_interlayer) per layer of depth [N/m]
     freeze_bottom_layer: bool = False  # a pad lying on a table
     colliders: str = "all"  # node colliders on "all" layers or the "top" one only
+    # The original's strain-dependent links: k = k0 + (strain * alpha)^2 and
+    # c = c0 + (strain * beta)^2, the strain of each link at the start of every step.
+    strain_stiffening: float = 0.0  # alpha [sqrt(N/m)]
+    strain_damping: float = 0.0  # beta [sqrt(N s/m)]
+    # Tearing: a link breaks for good once its strain, or its static force, passes these.
+    break_strain: float | None = None
+    break_force: float | None = None  # [N]
 
     def __post_init__(self) -> None:
         check_positive("k", self.k)
@@ -89,6 +96,11 @@ class Material:
         if not math.isfinite(inc):
             raise ParameterError("layer_increment", self.layer_increment, "must be finite")
         check_choice("colliders", self.colliders, COLLIDERS)
+        check_positive("strain_stiffening", self.strain_stiffening, allow_zero=True)
+        check_positive("strain_damping", self.strain_damping, allow_zero=True)
+        for name in ("break_strain", "break_force"):
+            if getattr(self, name) is not None:
+                check_positive(name, getattr(self, name))
         for name in ("node_gravity", "freeze_rotation", "freeze_bottom_layer"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(name, getattr(self, name), "must be true or false")
@@ -127,6 +139,14 @@ class Material:
         # Damping follows stiffness in ratio, as in the original (c scales with k).
         base_c = self.c * base_k / self.k
         return base_k * factor, base_c * factor
+
+    @property
+    def strain_dependent(self) -> bool:
+        return self.strain_stiffening > 0 or self.strain_damping > 0
+
+    @property
+    def tears(self) -> bool:
+        return self.break_strain is not None or self.break_force is not None
 
     def angular_coefficients(self, top: Topology) -> tuple[float, float]:
         r = self.radius(top)

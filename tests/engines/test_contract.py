@@ -281,3 +281,21 @@ def test_kinematic_bodies_push_and_feel(engine):
         sim.step(1)
     assert sim.state().object_poses[0, 0] > 5.05  # the ball was pushed along
     assert math.isfinite(sim.state().object_poses[0, 0])
+
+
+def test_links_tear_past_their_break_force_and_stay_broken(engine):
+    claims(engine, "tearing")
+    mat = sm.Material(
+        k=50.0, c=2.0, node_mass=0.1, spring_model="axial", collider_radius=0.2, break_force=5.0
+    )
+    for pull, breaks in ((3.0, False), (8.0, True)):
+        sim = build(Scene(vertical_chain(2), mat, gravity=0.0), engine)
+        sim.set_node_forces(np.array([[0, 0, 0], [0, 0, -pull]]))
+        sim.step(300)
+        assert sim.broken_links().tolist() == [breaks]
+        z = sim.state().node_positions[1, 2]
+        sim.step(50)
+        if breaks:  # nothing holds the node now: it keeps accelerating away
+            assert sim.state().node_positions[1, 2] < z - 0.5 * (pull / 0.1) * 0.5**2 * 0.5
+        else:  # it rests at the spring's stretch pull / k
+            assert z == pytest.approx(-1.0 - pull / 50.0, abs=2e-3)

@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 import springmesh as sm
 from springmesh import engines, links, oracle
 from springmesh.engines.msd import solver as sv
+from springmesh.errors import UnsupportedSceneError
 from springmesh.experiment import run_scene
 from springmesh.rest import RestCriterion, run_until_rest
 from springmesh.scene import GRAVITY, Box, Ground, Scene
@@ -207,3 +208,27 @@ def test_fig4_cloth_is_stable_at_the_papers_step_and_settles_on_the_oracle():
     want = -(oracle.solve(scene).positions[tip, 2] - top.positions[tip, 2]).mean()
     assert sag == pytest.approx(want, rel=0.005)
     assert sim.diagnostics.unconverged_steps == 0
+
+
+def test_strain_stiffening_spring_rests_where_the_stiffened_law_balances_the_pull():
+    # k = k0 + (strain alpha)^2 with strain = stretch / r: at rest F = k(strain) * stretch.
+    k0, alpha, pull = 20.0, 30.0, 6.0
+    mat = sm.Material(
+        k=k0, c=2.0, node_mass=0.1, spring_model="axial", collider_radius=0.2,
+        strain_stiffening=alpha,
+    )  # fmt: skip
+    sim = engines.build(Scene(vertical_chain(2), mat, gravity=0.0), "msd")
+    sim.set_node_forces(np.array([[0, 0, 0], [0, 0, -pull]]))
+    run = run_until_rest(sim, RestCriterion(speed=1e-5, max_time=30))
+    assert run.settled, run.reason
+    stretch = -1.0 - sim.state().node_positions[1, 2]
+    roots = np.roots([alpha**2, 0.0, k0, -pull])  # (alpha^2 s^2 + k0) s = F, r = 1
+    want = float(roots[np.isclose(roots.imag, 0) & (roots.real > 0)].real[0])
+    assert stretch == pytest.approx(want, rel=1e-3)
+    assert stretch < pull / k0  # stiffer than the linear spring
+
+
+def test_physx_refuses_strain_dependent_links_by_name():
+    mat = sm.Material(strain_stiffening=1.0)
+    with pytest.raises(UnsupportedSceneError, match="strain_stiffening"):
+        engines.build(Scene(sm.grid((2, 2)), mat), "physx")

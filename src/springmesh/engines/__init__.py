@@ -29,6 +29,7 @@ from springmesh.engines.protocol import (
     RuntimeEdits,
     Simulation,
     State,
+    Tearing,
     capabilities_of,
 )
 from springmesh.errors import EngineUnavailableError, ParameterError, check_choice
@@ -124,6 +125,7 @@ __all__ = [
     "RuntimeEdits",
     "Simulation",
     "State",
+    "Tearing",
     "available",
     "build",
     "capabilities_of",

@@ -130,9 +130,18 @@ class KinematicBodies(Protocol):
         """(P, 3) contact force on each box over the last step [N], and the nodes it touched."""
 
 
+@runtime_checkable
+class Tearing(Protocol):
+    """Links that break (the material's break_strain / break_force) and stay broken."""
+
+    def broken_links(self) -> np.ndarray:
+        """(M,) bool in topology link order: the links broken so far."""
+
+
 CAPABILITIES: dict[str, type] = {
     "runtime-edits": RuntimeEdits,
     "kinematic-bodies": KinematicBodies,
+    "tearing": Tearing,
 }
 
 

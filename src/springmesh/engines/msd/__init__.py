@@ -17,7 +17,7 @@ from springmesh.scene import Scene
 
 SUMMARY = "springmesh's implicit solver: backward Euler, Newton-PCG, penalty contact with friction"
 PACKAGE = "numba"
-CAPABILITIES = ("runtime-edits", "kinematic-bodies")
+CAPABILITIES = ("runtime-edits", "kinematic-bodies", "tearing")
 
 
 @dataclasses.dataclass(frozen=True)

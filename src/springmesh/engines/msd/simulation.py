@@ -163,6 +163,11 @@ class MsdSimulation:
             z = np.zeros(0)
             self._joints = (none_i, none_i, none3, z, z, z, z, z, z, z, none3)
         self._n_springs, self._n_joints = len(self._springs[0]), len(self._joints[0])
+        # Strain-dependent links and tearing: the base coefficients of the links built, and
+        # which of the topology's links have broken.
+        self._link_index = np.flatnonzero(keep)
+        self._k0, self._c0 = k.copy(), c.copy()
+        self._broken = np.zeros(top.n_links, bool)
 
         self._bodies = _Bodies()
         self._object_body: list[int] = []  # body index of each object
@@ -228,6 +233,8 @@ class MsdSimulation:
                 * Rotation.from_quat(bodies.quaternion[b], scalar_first=True).inv()
             )
             bodies.velocity[b, 3:] = turn.as_rotvec() / h
+        if self.scene.material.strain_dependent:
+            self._update_coefficients()
         ci, cf = self._find_contacts(R)
         normal = np.ascontiguousarray(cf[:, 6:9])
         slip, lam = np.zeros((len(ci), 3)), np.zeros(len(ci))
@@ -312,6 +319,53 @@ class MsdSimulation:
                 bodies.position[b], bodies.quaternion[b] = p, q
             bodies.target = {}
         self._steps += 1
+        if self.scene.material.tears:
+            self._tear()
+
+    # -- strain-dependent links and tearing ----------------------------------------------------
+    def _quaternions(self) -> np.ndarray | None:
+        return self._q if self._n_rot else None
+
+    def _set_coefficients(self, k: np.ndarray, c: np.ndarray) -> None:
+        """Every link's k and c (the links built, in their order), in place: the kernels read
+        the same arrays."""
+        mat = self.scene.material
+        if self._n_joints:
+            j = self._joints
+            j[3][:], j[4][:] = k, c
+            j[8][:], j[9][:] = mat.limit_factor * k, mat.limit_factor * c
+        else:
+            self._springs[5][:], self._springs[6][:] = k, c
+
+    def _update_coefficients(self) -> None:
+        """k = k0 + (strain alpha)^2, c = c0 + (strain beta)^2 at the start of the step."""
+        top, mat = self.scene.topology, self.scene.material
+        strain = links.link_strain(top, mat, self._x, self._quaternions())[self._link_index]
+        k, c = links.strain_coefficients(self._k0, self._c0, strain, mat)
+        alive = ~self._broken[self._link_index]
+        self._set_coefficients(k * alive, c * alive)
+
+    def _tear(self) -> None:
+        """Break, for good, the links that passed the material's strain or force."""
+        top, mat = self.scene.topology, self.scene.material
+        now = links.torn(top, mat, self._x, self._quaternions()) & ~self._broken
+        now[np.setdiff1d(np.arange(top.n_links), self._link_index)] = False
+        if not now.any():
+            return
+        self._broken |= now
+        alive = ~self._broken[self._link_index]
+        j, sp = self._joints, self._springs
+        if self._n_joints:
+            for a in (j[3], j[4], j[5], j[6], j[8], j[9]):
+                a *= alive
+        else:
+            sp[5][:] *= alive
+            sp[6][:] *= alive
+        self._k0, self._c0 = self._k0 * alive, self._c0 * alive
+
+    def broken_links(self) -> np.ndarray:
+        """(M,) bool in topology link order: the links broken so far."""
+        return self._broken.copy()
 
     def _layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Which unknowns are free, their inverse masses (the fallback descent's scale), and

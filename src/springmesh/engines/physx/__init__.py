@@ -11,12 +11,12 @@ from importlib.metadata import PackageNotFoundError
 from importlib.metadata import version as _dist_version
 
 from springmesh.engines.protocol import EngineOptions
-from springmesh.errors import check_choice
+from springmesh.errors import UnsupportedSceneError, check_choice
 from springmesh.scene import Scene
 
 SUMMARY = "PhysX 5 through SAPIEN: nodes as rigid bodies, links as distance or D6 joints"
 PACKAGE = "sapien"
-CAPABILITIES = ("runtime-edits", "kinematic-bodies")
+CAPABILITIES = ("runtime-edits", "kinematic-bodies", "tearing")
 # Option sets that reports run side by side where an experiment compares solver settings.
 VARIANTS: tuple[dict, ...] = ({"profile": "unity"}, {"profile": "accurate"})
 
@@ -73,7 +73,13 @@ def settings(options: Options) -> str:
 
 
 def check_scene(scene: Scene, options: Options) -> None:
-    """PhysX realises every scene springmesh can describe today."""
+    """Refuse, by name, what the PhysX realization cannot do."""
+    if scene.material.strain_dependent:
+        raise UnsupportedSceneError(
+            "physx cannot realise strain-dependent links (strain_stiffening, strain_damping): "
+            "SAPIEN sets a joint's stiffness one joint at a time, so every step would be a "
+            "Python loop over every link; use the msd engine"
+        )
 
 
 def create(scene: Scene, options: Options):

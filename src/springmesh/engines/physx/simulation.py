@@ -106,6 +106,10 @@ class PhysxSimulation:
             self.nodes.append(body)
 
         self.joints = self._add_links()
+        built = ~(fixed[top.links[:, 0]] & fixed[top.links[:, 1]])
+        self._unbuilt = ~built
+        self._joint_of = np.cumsum(built) - 1  # link -> its joint (where built)
+        self._broken = np.zeros(top.n_links, bool)
         self.bodies = [
             self._add_object(o, scene.object_position(i)) for i, o in enumerate(scene.objects)
         ]
@@ -227,6 +231,7 @@ class PhysxSimulation:
 
     def step(self, n: int = 1) -> None:
         forces = self._node_forces
+        tears = self.scene.material.tears
         for _ in range(int(n)):
             if forces is not None:
                 # PhysX clears applied forces after each step, and SAPIEN's CPU system has no
@@ -234,8 +239,27 @@ class PhysxSimulation:
                 for i in forces[0]:
                     self.nodes[i].add_force_torque(forces[1][i], _ZERO3)
             self.system.step()
-        self._steps += int(n)
+            if tears:
+                self._steps += 1
+                self._state_cache = None
+                self._tear()
+        if not tears:
+            self._steps += int(n)
         self._state_cache = None
+
+    def _tear(self) -> None:
+        """Disable, for good, the joints whose link passed the material's strain or force
+        (PhysX's own break force is not in SAPIEN's API); checked after every step."""
+        top, mat = self.scene.topology, self.scene.material
+        now = links.torn(top, mat, self.state().node_positions) & ~self._broken
+        now[self._unbuilt] = False
+        for li in np.flatnonzero(now):  # the few that broke this step
+            self.joints[self._joint_of[li]].disable()
+        self._broken |= now
+
+    def broken_links(self) -> np.ndarray:
+        """(M,) bool in topology link order: the links broken so far."""
+        return self._broken.copy()
 
     def set_node_forces(self, forces: np.ndarray | None) -> None:
         """External forces (N, 3) [N] on the nodes, applied at every step until changed;
