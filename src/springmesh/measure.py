@@ -54,3 +54,19 @@ def centre_line_profile(
     on = mask & np.isclose(y, y_mid)
     order = np.argsort(ref[on, 0])
     return ref[on, 0][order], node_deformation(ref, positions)[on][order]
+
+
+def intact_triangles(
+    triangles: np.ndarray, links: np.ndarray, broken: np.ndarray | None
+) -> np.ndarray:
+    """(T,) bool: the surface triangles none of whose edges is a broken link, so that the
+    surface opens where the mesh tears. ``broken``: (M,) bool over ``links``, or None."""
+    tri = np.asarray(triangles, dtype=np.int64)
+    if broken is None or not np.any(broken) or not len(tri):
+        return np.ones(len(tri), bool)
+    n = int(max(tri.max(), np.asarray(links).max())) + 1
+    cut = np.sort(np.asarray(links, dtype=np.int64)[np.asarray(broken, bool)], axis=1)
+    cut_keys = cut[:, 0] * n + cut[:, 1]
+    edges = np.sort(np.stack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]], axis=1), axis=2)
+    keys = edges[..., 0] * n + edges[..., 1]
+    return ~np.isin(keys, cut_keys).any(axis=1)

@@ -38,13 +38,17 @@ def height_colors(z: np.ndarray) -> np.ndarray:
     return rgba
 
 
-def surface_mesh(top: Topology, positions: np.ndarray | None = None):
-    """A trimesh.Trimesh of every layer's surface, vertices in node order, coloured by height."""
+def surface_mesh(
+    top: Topology, positions: np.ndarray | None = None, triangles: np.ndarray | None = None
+):
+    """A trimesh.Trimesh of every layer's surface, vertices in node order, coloured by height
+    (``triangles``: a subset of the topology's, e.g. where the mesh has not torn)."""
     import trimesh
 
     p = top.positions if positions is None else np.asarray(positions, np.float64)
+    faces = top.triangles if triangles is None else triangles
     return trimesh.Trimesh(
-        vertices=p, faces=top.triangles, vertex_colors=height_colors(p[:, 2]), process=False
+        vertices=p, faces=faces, vertex_colors=height_colors(p[:, 2]), process=False
     )
 
 

@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from springmesh.engines import Simulation
+from springmesh.engines import Simulation, Tearing
 from springmesh.gripper import GraspResult, GraspRun
+from springmesh.measure import intact_triangles
 from springmesh.viewer.config import Show
 from springmesh.viewer.look import boxes, height_range, view_points
 from springmesh.viewer.render import FrameData, Renderer, VideoWriter, write_png
@@ -44,10 +45,14 @@ def draw_frame(
     caption = f"t = {state.time:5.2f} s"
     if grasp is not None:
         caption = f"{grasp.spec.name}  {caption}  {grasp.phase_name}"
+    top = scene.topology
+    broken = sim.broken_links() if isinstance(sim, Tearing) else None
+    intact = intact_triangles(top.triangles, top.links, broken)
+    links = top.links if broken is None else top.links[~broken]
     return renderer.render(
         FrameData(
-            state.node_positions, scene.topology.triangles,
-            links=scene.topology.links if show.links else None, show_nodes=show.nodes,
+            state.node_positions, top.triangles[intact],
+            links=links if show.links else None, show_nodes=show.nodes,
             box_centres=centres, box_quats=quats, box_halves=halves, box_colors=colors,
             ground=scene.ground.height if scene.ground is not None else None,
             caption=caption, color_range=height_range(scene, grasp),

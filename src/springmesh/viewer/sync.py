@@ -9,9 +9,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from springmesh.engines import Simulation, State
+from springmesh.engines import Simulation, State, Tearing
 from springmesh.gripper import GraspRun
 from springmesh.io import surface_mesh
+from springmesh.measure import intact_triangles
 from springmesh.topology import Topology
 from springmesh.viewer.config import Show
 from springmesh.viewer.look import (
@@ -29,10 +30,15 @@ if TYPE_CHECKING:
     import viser
 
 
-def surface(top: Topology, positions: np.ndarray) -> trimesh.Trimesh:
+def surface(
+    top: Topology, positions: np.ndarray, broken: np.ndarray | None = None
+) -> trimesh.Trimesh:
     """io.surface_mesh with the viewer's colours: the same gradient, but never spread over
-    less than 2 mm, so float noise on a flat sheet stays one colour (render.mesh_colors)."""
-    mesh = surface_mesh(top, positions)
+    less than 2 mm, so float noise on a flat sheet stays one colour (render.mesh_colors).
+    Where links are ``broken`` the surface opens."""
+    mesh = surface_mesh(
+        top, positions, top.triangles[intact_triangles(top.triangles, top.links, broken)]
+    )
     rgba = np.full((len(positions), 4), 255, np.uint8)
     rgba[:, :3] = rgb8(mesh_colors(positions[:, 2]))
     mesh.visual.vertex_colors = rgba
@@ -111,13 +117,20 @@ class SceneSync:
         top = self.sim.scene.topology
         pos = state.node_positions
         with self.server.atomic():
+            broken = self.sim.broken_links() if isinstance(self.sim, Tearing) else None
             if self.mesh.visible:
-                self.mesh.glb_data = surface(top, pos).export(file_type="glb")
+                self.mesh.glb_data = surface(top, pos, broken).export(file_type="glb")
             if self.nodes.visible:
                 self.nodes.points = pos.astype(np.float32)
                 self.nodes.colors = rgb8(mesh_colors(pos[:, 2]))
             if self.links.visible:
-                self.links.points = pos[top.links].astype(np.float32)
+                # a torn link is drawn collapsed onto its first node: gone from view
+                ends = (
+                    top.links
+                    if broken is None
+                    else np.where(broken[:, None], top.links[:, :1], top.links)
+                )
+                self.links.points = pos[ends].astype(np.float32)
             centres, quats, _, _ = boxes(self.sim, state, self.grasp)
             for h, c, q in zip((*self.objects, *self.pads), centres, quats, strict=True):
                 h.position, h.wxyz = c, q
