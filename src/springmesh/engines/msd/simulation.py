@@ -186,6 +186,7 @@ class MsdSimulation:
         self._stats = np.zeros(4)
         self._last_change: np.ndarray | None = None  # u - u0 of the last step
         self._layout_cache: tuple | None = None  # see _layout
+        self._last_turn: np.ndarray | None = None  # each body's rotation vector, last step
         self._node_force = self._node_weight.copy()  # weight + external forces
         # Per-step work arrays (their sizes change only with the contacts).
         ns, nj = self._n_springs, self._n_joints
@@ -240,7 +241,7 @@ class MsdSimulation:
         slip, lam = np.zeros((len(ci), 3)), np.zeros(len(ci))
         order = np.argsort(self._contact_keys, kind="stable")
         ct.carry_contacts(
-            ci[:, 3], normal, self._contact_keys[order], self._contact_slip[order],
+            ci[:, 3], normal, self._contact_keys[order], self._carried_slip()[order],
             self._contact_lambda[order], slip, lam,
         )  # fmt: skip
         contacts = (
@@ -311,6 +312,7 @@ class MsdSimulation:
             sv.integrate_rotations(self._q, self._w, h)
         if nb:
             bodies.velocity = u[3 * n + 3 * n_rot :].reshape(-1, 6).copy()
+            self._last_turn = h * bodies.velocity[:, 3:]
             bodies.position = bodies.position + h * bodies.velocity[:, :3]
             sv.integrate_rotations(
                 bodies.quaternion, np.ascontiguousarray(bodies.velocity[:, 3:]), h
@@ -366,6 +368,20 @@ class MsdSimulation:
     def broken_links(self) -> np.ndarray:
         """(M,) bool in topology link order: the links broken so far."""
         return self._broken.copy()
+
+    def _carried_slip(self) -> np.ndarray:
+        """The last step's contact slips, turned with the body on their side B over that step:
+        a friction anchor is a point of that body, not of the world."""
+        slip, body = (
+            self._contact_slip,
+            self._contact_index[:, 2] if len(self._contact_slip) else None,
+        )
+        if body is None or not (body >= 0).any() or self._last_turn is None:
+            return slip
+        on = body >= 0
+        out = slip.copy()
+        out[on] = Rotation.from_rotvec(self._last_turn[body[on]]).apply(slip[on])
+        return out
 
     def _layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Which unknowns are free, their inverse masses (the fallback descent's scale), and
