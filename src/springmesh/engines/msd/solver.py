@@ -48,9 +48,13 @@ SKIN = 1e-9  # [m]
 # Fast math that still sees NaN and inf (the explosion guard relies on them), and numpy's
 # error model (no ZeroDivisionError checks in the inner loops): 15-25 % faster, measured.
 # Reassociation vectorises the reductions (a dot product: 5x faster) but slows the
-# matrix-vector product's scatter loop (2x, measured): that one goes without it.
+# matrix-vector product's scatter loop (2x, measured): that one goes without it. The kernels
+# release the GIL, so that independent simulations step on several threads (springmesh.batch).
 FLAGS = dict(
-    cache=True, error_model="numpy", fastmath={"contract", "arcp", "nsz", "afn", "reassoc"}
+    cache=True,
+    nogil=True,
+    error_model="numpy",
+    fastmath={"contract", "arcp", "nsz", "afn", "reassoc"},
 )
 NO_REASSOC = {"fastmath": {"contract", "arcp", "nsz", "afn"}}
 
