@@ -186,7 +186,10 @@ def test_other_engine_options_are_a_separate_run(tiny_run, tmp_path, monkeypatch
     assert "Solver: TGS, 32/4 iterations" in text
     assert "median physx (profile=accurate) error against the oracle" in text
     assert "| b (physx (profile=accurate)) | b (oracle) |" in text
-    assert "physx (profile=unity)" not in text.split("## Fig. 4")[0]
+    before, _, rest = text.split("## Fig. 4")[0].partition("## Engines side by side")
+    side, _, after = rest.partition("\n## ")
+    assert "physx (profile=unity)" not in before + after  # the tables are the accurate run's
+    assert "physx (profile=unity)" in side  # the unity records are set beside it, there only
 
 
 def test_report_refuses_rows_of_several_engine_runs(tmp_path):
@@ -249,3 +252,23 @@ def test_bad_options_one_line_exit_2(capsys, args, needle):
 def test_bad_case_is_rejected():
     with pytest.raises(ParameterError, match="joint"):
         Case("hinge", 5, 1.0, 1.0)
+
+
+def test_the_report_sets_other_engines_side_by_side():
+    from springmesh.reproduce import tables
+
+    def row(engine, d_mean, settled=True, reason="settled"):
+        return {
+            "joint": "sj-unity", "cells": 5, "cube_mass": 10.0, "cube_edge": 4.0, "scale": 1.0,
+            "engine": engine, "engine_options": {}, "d_mean": d_mean if settled else None,
+            "oracle_d_mean": 0.30, "oracle_rel_err": d_mean / 0.30 - 1 if settled else None,
+            "settled": settled, "reason": reason,
+        }  # fmt: skip
+
+    assert tables.side_by_side([row("msd", 0.30)], []) == ""
+    text = tables.side_by_side([row("msd", 0.30)], [row("physx", 0.10)])
+    assert "msd and physx" in text and "+0.0 % / -66.7 % (1)" in text
+    assert "| 0.300 | 0.100 | 0.300 |" in text  # the case where they part, with the oracle
+    lost = row("physx", 0.0, settled=False, reason="the load fell through the mesh at t=2.40 s")
+    text = tables.side_by_side([row("msd", 0.30)], [lost])
+    assert "| 1 / 0 | 0 / 1 |" in text and "physx: the load fell through" in text

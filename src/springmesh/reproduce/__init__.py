@@ -10,7 +10,14 @@ from typing import Any
 
 from springmesh.engines import DEFAULT_ENGINE, engine_module, make_options
 from springmesh.io import atomic_write_text
-from springmesh.reproduce.protocol import Case, paper_cases, quick_cases, run_cases, write_csv
+from springmesh.reproduce.protocol import (
+    Case,
+    other_engine_records,
+    paper_cases,
+    quick_cases,
+    run_cases,
+    write_csv,
+)
 
 # Experiment name (its JSON file and report section) -> function in reproduce.experiments.
 EXPERIMENTS = {
@@ -86,7 +93,7 @@ def reproduce(
     rows = run_cases(cases, out, workers=workers, progress=progress)
     write_csv(rows, out / "cases.csv")
     exps = {name: run_experiment(name, out, engine, dict(opts)) for name in experiments}
-    return report.write(rows, exps, out)
+    return report.write(rows, exps, out, other_engine_records(out, rows))
 
 
 __all__ = ["Case", "paper_cases", "precision_cases", "quick_cases", "reproduce", "run_cases"]

@@ -186,6 +186,26 @@ def _run_and_save(case: Case, out: str, max_time: float) -> dict[str, Any]:
     return row
 
 
+CASE_KEY = ("joint", "cells", "cube_mass", "cube_edge", "scale")
+
+
+def other_engine_records(out: Path, rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The records in ``out/cases`` of the same cases as ``rows`` run by other engines (or
+    other options): what the report sets side by side."""
+    mine = {(r.get("engine"), json.dumps(r.get("engine_options"), sort_keys=True)) for r in rows}
+    wanted = {tuple(r.get(k) for k in CASE_KEY) for r in rows}
+    found = []
+    for path in sorted((Path(out) / "cases").glob("*.json")):
+        try:
+            r = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue  # a record being written by another run, or damaged: not compared
+        run = (r.get("engine"), json.dumps(r.get("engine_options"), sort_keys=True))
+        if run not in mine and tuple(r.get(k) for k in CASE_KEY) in wanted:
+            found.append(r)
+    return found
+
+
 def load_done(case: Case, out: Path) -> dict[str, Any] | None:
     """The stored record of ``case``, if there is one with the same inputs."""
     path = out / "cases" / f"{case.id}.json"

@@ -14,9 +14,15 @@ from springmesh.io import atomic_write_text
 from springmesh.reproduce import plots, tables
 
 
-def write(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: str | os.PathLike) -> Path:
+def write(
+    rows: Sequence[dict[str, Any]],
+    exps: dict[str, Any],
+    out: str | os.PathLike,
+    others: Sequence[dict[str, Any]] = (),
+) -> Path:
     """Write reproduction.md (and its PNG plots) into ``out``. ``rows`` are the case records
-    of one engine and its options (ParameterError otherwise), which the report names."""
+    of one engine and its options (ParameterError otherwise), which the report names;
+    ``others``: records of the same cases by other engine runs, set side by side."""
     from springmesh.reproduce.experiments import engine_label
 
     engine, options = tables.engine_of(rows)
@@ -28,6 +34,7 @@ def write(rows: Sequence[dict[str, Any]], exps: dict[str, Any], out: str | os.Pa
         tables.header(rows, engine, options),
         tables.differences(engine, options),
         tables.summary(rows, label),
+        tables.side_by_side(rows, others),
         tables.table1(),
         *(tables.table2(idx, joint) for joint in ("sj-unity", "sj-axial")),
         tables.table4(idx),

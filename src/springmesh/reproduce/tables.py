@@ -199,6 +199,107 @@ def summary(rows: Sequence[dict[str, Any]], label: str) -> str:
     return _lines(*out)
 
 
+def side_by_side(rows: Sequence[dict[str, Any]], others: Sequence[dict[str, Any]]) -> str:
+    """This run, other engine runs of the same cases, and the oracle: per set-up, the median
+    error against the oracle over the cases both settled, and each case where they part."""
+    if not others:
+        return ""
+    from springmesh.reproduce.experiments import engine_label
+    from springmesh.reproduce.protocol import CASE_KEY
+
+    def key(r: dict[str, Any]) -> tuple:
+        return tuple(r.get(k) for k in CASE_KEY)
+
+    engine, options = engine_of(rows)
+    labels = {(engine, engine_label(engine, options))}
+    labels |= {(str(r["engine"]), engine_label(str(r["engine"]), r.get("engine_options") or {}))
+               for r in others}  # fmt: skip
+    engines = [e for e, _ in labels]
+
+    def name(e: str, opts: Mapping[str, Any]) -> str:  # the engine alone where that is enough
+        return e if engines.count(e) == 1 else engine_label(e, opts)
+
+    me = name(engine, options)
+    runs: dict[str, dict[tuple, dict[str, Any]]] = {}
+    for r in others:
+        runs.setdefault(name(str(r["engine"]), r.get("engine_options") or {}), {})[key(r)] = r
+    mine = {key(r): r for r in rows}
+    out = [
+        "## Engines side by side",
+        "",
+        "The same cases run by other engines (their records in `cases/`), against the same",
+        "static-equilibrium oracle. Every engine here realises the same force laws",
+        "(`springmesh.links`): where one is off the oracle and another is not, the difference is",
+        "that engine's (docs/engine.md: PhysX's PGS under-delivers stiff links and does not solve",
+        "the coincident anchors under a load; docs/msd.md: msd's own limits).",
+        "",
+    ]
+    for label, theirs in sorted(runs.items()):
+        full = {
+            engine_label(str(r["engine"]), r.get("engine_options") or {}) for r in theirs.values()
+        }
+        out += [
+            f"### {me} and {label}",
+            "",
+            f"{label}: {'; '.join(sorted(full))}.",
+            "",
+            f"| set-up | cases | settled ({me} / {label}) | load fell through | median error "
+            f"against the oracle, both settled ({me} / {label}) |",
+            "|---|---|---|---|---|",
+        ]
+        parted = []
+        for joint in JOINTS:
+            pairs = [(mine[k], theirs[k]) for k in mine if k in theirs and k[0] == joint]
+            if not pairs:
+                continue
+            both = [(a, b) for a, b in pairs if a.get("oracle_rel_err") is not None
+                    and b.get("oracle_rel_err") is not None]  # fmt: skip
+            med = (
+                " / ".join(
+                    f"{100 * float(np.median([p[i]['oracle_rel_err'] for p in both])):+.1f} %"
+                    for i in (0, 1)
+                )
+                + f" ({len(both)})"
+                if both
+                else "–"
+            )
+            fell = " / ".join(
+                str(sum("fell through" in p[i]["reason"] for p in pairs)) for i in (0, 1)
+            )
+            settled = " / ".join(str(sum(bool(p[i]["settled"]) for p in pairs)) for i in (0, 1))
+            out.append(f"| {LABEL[joint]} | {len(pairs)} | {settled} | {fell} | {med} |")
+            for a, b in pairs:
+                da, db = a.get("d_mean"), b.get("d_mean")
+                if (da is None) != (db is None) or (da and db and abs(da / db - 1) > 0.05):
+                    parted.append((joint, a, b))
+        out.append("")
+        if parted:
+            parted.sort(
+                key=lambda p: (list(JOINTS).index(p[0]), *(p[1].get(k) for k in CASE_KEY[1:]))
+            )
+            out += [
+                "Cases where the two part (D_mean more than 5 % apart, or one did not settle):",
+                "",
+                f"| set-up | cells | cube | {me} D_mean | {label} D_mean | oracle "
+                "| why not settled |",
+                "|---|---|---|---|---|---|---|",
+            ]
+            for joint, a, b in parted:
+                why = "; ".join(
+                    f"{n}: {r['reason']}" for n, r in ((me, a), (label, b)) if not r["settled"]
+                )
+                scale = a.get("scale", 1.0)
+                cube = f"{a['cube_mass']:g} kg, {a['cube_edge']:g} m"
+                cube += f" (scale {scale:g})" if scale != 1.0 else ""
+                out.append(
+                    f"| {LABEL[joint]} | {a['cells']}x{a['cells']} | {cube} | "
+                    f"{_fmt(a.get('d_mean'))} | {_fmt(b.get('d_mean'))} | "
+                    f"{_fmt(a.get('oracle_d_mean'))} | {why or '–'} |"
+                )
+            out.append("")
+    return _lines(*out)
+
+
 def table1() -> str:
     """Table 1: resources of the grid and the beehive."""
     from springmesh.topology import table1 as resources
