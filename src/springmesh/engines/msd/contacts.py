@@ -136,15 +136,17 @@ def find_contacts(
             c = _point_vs_body(px, py, pz, shape, R, X, half, radius, b)
             gap = c[3] - node_r
             if gap < margin + reach[b]:
+                # the node's side of the contact: its sphere's surface point facing b
                 count = emit(
-                    count, i, -1, b, i, 0.0, 0.0, 0.0, c[4], c[5], c[6], c[0], c[1], c[2], gap,
-                    mi, mass_b[b], 0.5 * (node_mu + mu[b]),
+                    count, i, -1, b, i, -node_r * c[0], -node_r * c[1], -node_r * c[2],
+                    c[4], c[5], c[6], c[0], c[1], c[2], gap, mi, mass_b[b],
+                    0.5 * (node_mu + mu[b]),
                 )  # fmt: skip
         if ground and mi > 0.0:
             gap = pz - node_r - ground_z
             if gap < margin:
                 count = emit(
-                    count, i, -1, -1, i, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, gap,
+                    count, i, -1, -1, i, 0.0, 0.0, -node_r, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, gap,
                     mi, 0.0, 0.5 * (node_mu + ground_mu),
                 )  # fmt: skip
     # Bodies against the ground and each other: box corners and sphere surfaces as points.
@@ -220,7 +222,7 @@ def carry_contacts(keys, normal, prev_keys, prev_slip, prev_lambda, slip, lam):
 
 @njit(cache=True)
 def finish_contacts(
-    u, h, body_off, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap, c_kappa,
+    u, h, body_off, rot_off, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap, c_kappa,
     c_mu, slip, lam,
 ):  # fmt: skip
     """After the step: each contact's slip (capped where it slid: the anchor follows), its
@@ -228,8 +230,9 @@ def finish_contacts(
     deepest = 0.0
     for ci in range(c_node.shape[0]):
         dx, dy, dz, dn, gap = contact_motion(
-            u, h, body_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap
-        )
+            u, h, body_off, rot_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b,
+            c_normal, c_gap,
+        )  # fmt: skip
         nx, ny, nz = c_normal[ci, 0], c_normal[ci, 1], c_normal[ci, 2]
         cap = c_mu[ci] * lam[ci] / c_kappa[ci]
         tx, ty, tz = (

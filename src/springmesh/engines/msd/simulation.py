@@ -289,8 +289,9 @@ class MsdSimulation:
             contacts, work, settings, stats,
         )  # fmt: skip
         deepest = ct.finish_contacts(
-            u, h, 3 * n + 3 * n_rot, *contacts[:5], *contacts[5:9], slip, lam
-        )
+            u, h, 3 * n + 3 * n_rot, 3 * n if n_rot else -1, *contacts[:5], *contacts[5:9],
+            slip, lam,
+        )  # fmt: skip
         d = self.diagnostics
         d.steps += 1
         d.newton_iterations += int(stats[0])

@@ -107,47 +107,62 @@ def _add_cross_sym(D, i, S, li, rx, ry, rz, scale):
 
 # -- contact sides ---------------------------------------------------------------------------
 @njit(inline="always")
-def point_velocity(u, body_off, node, body, arm, k):
-    """Velocity of a contact side: a node's, a body point's (v + w x r), or the world's (0)."""
+def point_velocity(u, body_off, rot_off, node, body, arm, k):
+    """Velocity of a contact side's point: a node's (v, plus w x r where nodes rotate,
+    ``rot_off`` >= 0: the contact is on the sphere's surface), a body point's (v + w x r), or
+    the world's (0)."""
     if node >= 0:
-        return u[3 * node], u[3 * node + 1], u[3 * node + 2]
-    if body < 0:
+        vx, vy, vz = u[3 * node], u[3 * node + 1], u[3 * node + 2]
+        if rot_off < 0:
+            return vx, vy, vz
+        o = rot_off + 3 * node
+        wx, wy, wz = u[o], u[o + 1], u[o + 2]
+    elif body < 0:
         return 0.0, 0.0, 0.0
-    o = body_off + 6 * body
-    wx, wy, wz = u[o + 3], u[o + 4], u[o + 5]
+    else:
+        o = body_off + 6 * body
+        vx, vy, vz = u[o], u[o + 1], u[o + 2]
+        wx, wy, wz = u[o + 3], u[o + 4], u[o + 5]
     rx, ry, rz = arm[k, 0], arm[k, 1], arm[k, 2]
-    return u[o] + wy * rz - wz * ry, u[o + 1] + wz * rx - wx * rz, u[o + 2] + wx * ry - wy * rx
+    return vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, vz + wx * ry - wy * rx
 
 
 @njit(inline="always")
 def contact_motion(
-    u, h, body_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap
+    u, h, body_off, rot_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap
 ):
     """Contact ci over the step: relative displacement h u_rel (3), its normal part, and the
     gap at the end of the step (linear in u; a penetration under SKIN does not count)."""
-    ua = point_velocity(u, body_off, c_node[ci], c_body_a[ci], c_arm_a, ci)
-    ub = point_velocity(u, body_off, WORLD, c_body_b[ci], c_arm_b, ci)
+    ua = point_velocity(u, body_off, rot_off, c_node[ci], c_body_a[ci], c_arm_a, ci)
+    ub = point_velocity(u, body_off, rot_off, WORLD, c_body_b[ci], c_arm_b, ci)
     dx, dy, dz = h * (ua[0] - ub[0]), h * (ua[1] - ub[1]), h * (ua[2] - ub[2])
     dn = c_normal[ci, 0] * dx + c_normal[ci, 1] * dy + c_normal[ci, 2] * dz
     return dx, dy, dz, dn, c_gap[ci] + dn + SKIN
 
 
 @njit(inline="always")
-def _add_to_side(g, body_off, node, body, arm, k, fx, fy, fz, sign):
-    """g += sign J^T f for a contact side (a node: f; a body: f and r x f)."""
+def _add_to_side(g, body_off, rot_off, node, body, arm, k, fx, fy, fz, sign):
+    """g += sign J^T f for a contact side (a node: f, and r x f where nodes rotate; a body:
+    f and r x f)."""
     if node >= 0:
         g[3 * node] += sign * fx
         g[3 * node + 1] += sign * fy
         g[3 * node + 2] += sign * fz
+        if rot_off < 0:
+            return
+        o = rot_off + 3 * node
     elif body >= 0:
         o = body_off + 6 * body
-        rx, ry, rz = arm[k, 0], arm[k, 1], arm[k, 2]
         g[o] += sign * fx
         g[o + 1] += sign * fy
         g[o + 2] += sign * fz
-        g[o + 3] += sign * (ry * fz - rz * fy)
-        g[o + 4] += sign * (rz * fx - rx * fz)
-        g[o + 5] += sign * (rx * fy - ry * fx)
+        o += 3
+    else:
+        return
+    rx, ry, rz = arm[k, 0], arm[k, 1], arm[k, 2]
+    g[o] += sign * (ry * fz - rz * fy)
+    g[o + 1] += sign * (rz * fx - rx * fz)
+    g[o + 2] += sign * (rx * fy - ry * fx)
 
 
 @njit(inline="always")
@@ -189,6 +204,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     n = x0.shape[0]
     rot_off = 3 * n
     body_off = 3 * n + 3 * n_rot
+    rot_c = rot_off if n_rot > 0 else -1  # contacts turn the nodes where they rotate
     hh = h * h
     energy = 0.0
     # Inertia, drag and applied forces of the nodes.
@@ -397,8 +413,9 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     ) = contacts
     for ci in range(c_node.shape[0]):
         dx, dy, dz, dn, gap = contact_motion(
-            u, h, body_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap
-        )
+            u, h, body_off, rot_c, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal,
+            c_gap,
+        )  # fmt: skip
         nx, ny, nz = c_normal[ci, 0], c_normal[ci, 1], c_normal[ci, 2]
         kap = c_kappa[ci]
         fx = fy = fz = 0.0
@@ -433,8 +450,8 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
         contact_s[ci, 0], contact_s[ci, 1], contact_s[ci, 2] = s0, s1, s2
         contact_s[ci, 3], contact_s[ci, 4], contact_s[ci, 5] = s3, s4, s5
         contact_f[ci, 0], contact_f[ci, 1], contact_f[ci, 2] = -fx, -fy, -fz
-        _add_to_side(grad, body_off, c_node[ci], c_body_a[ci], c_arm_a, ci, fx, fy, fz, h)
-        _add_to_side(grad, body_off, WORLD, c_body_b[ci], c_arm_b, ci, fx, fy, fz, -h)
+        _add_to_side(grad, body_off, rot_c, c_node[ci], c_body_a[ci], c_arm_a, ci, fx, fy, fz, h)
+        _add_to_side(grad, body_off, rot_c, WORLD, c_body_b[ci], c_arm_b, ci, fx, fy, fz, -h)
     return energy
 
 
@@ -446,6 +463,7 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work, free):
     n = x0.shape[0]
     rot_off = 3 * n
     body_off = 3 * n + 3 * n_rot
+    rot_c = rot_off if n_rot > 0 else -1  # contacts turn the nodes where they rotate
     for i in range(n):
         md = m[i] + drag[i]
         out[3 * i], out[3 * i + 1], out[3 * i + 2] = (
@@ -518,12 +536,12 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work, free):
         contacts[4],
     )
     for ci in range(c_node.shape[0]):
-        ua = point_velocity(p, body_off, c_node[ci], c_body_a[ci], c_arm_a, ci)
-        ub = point_velocity(p, body_off, WORLD, c_body_b[ci], c_arm_b, ci)
+        ua = point_velocity(p, body_off, rot_c, c_node[ci], c_body_a[ci], c_arm_a, ci)
+        ub = point_velocity(p, body_off, rot_c, WORLD, c_body_b[ci], c_arm_b, ci)
         t = _sym_mul(contact_s, ci, ua[0] - ub[0], ua[1] - ub[1], ua[2] - ub[2])
         tx, ty, tz = hh * t[0], hh * t[1], hh * t[2]
-        _add_to_side(out, body_off, c_node[ci], c_body_a[ci], c_arm_a, ci, tx, ty, tz, 1.0)
-        _add_to_side(out, body_off, WORLD, c_body_b[ci], c_arm_b, ci, tx, ty, tz, -1.0)
+        _add_to_side(out, body_off, rot_c, c_node[ci], c_body_a[ci], c_arm_a, ci, tx, ty, tz, 1.0)
+        _add_to_side(out, body_off, rot_c, WORLD, c_body_b[ci], c_arm_b, ci, tx, ty, tz, -1.0)
     for j in range(out.shape[0]):
         if not free[j]:
             out[j] = 0.0
@@ -555,7 +573,14 @@ def preconditioner(h, n_rot, bodies, contacts, work, scratch, node_inv, rot_inv,
         if c_body_b[ci] >= 0:
             _add_body_block(blocks, c_body_b[ci], c_arm_b, ci, contact_s, hh)
     _sym_inverse_into(scratch, node_inv)
-    _sym_inverse_into(diag_r, rot_inv)
+    if n_rot > 0:  # a touching node's rotation: [r]x^T S [r]x of its contact point's arm
+        rot_blocks = diag_r.copy()
+        for ci in range(c_node.shape[0]):
+            i = c_node[ci]
+            if i >= 0:
+                a = c_arm_a
+                _add_cross_sym(rot_blocks, i, contact_s, ci, a[ci, 0], a[ci, 1], a[ci, 2], hh)
+        _sym_inverse_into(rot_blocks, rot_inv)
     for b in range(blocks.shape[0]):
         body_inv[b] = np.linalg.inv(blocks[b])
     return body_off
