@@ -85,6 +85,9 @@ def test_orientation_kernels_agree_with_scipy():
     sv.integrate_rotations(q2, w, 0.1)
     want = Rotation.from_rotvec(0.1 * w) * rot
     assert np.allclose(np.abs(np.einsum("ij,ij->i", q2, want.as_quat(scalar_first=True))), 1)
+    v, turned = np.random.default_rng(1).normal(size=(20, 3)), np.empty((20, 3))
+    sv.rotate_vectors(0.1 * w, v, turned)
+    np.testing.assert_allclose(turned, Rotation.from_rotvec(0.1 * w).apply(v), atol=1e-12)
     la, lb = np.arange(10, dtype=np.int64), np.arange(10, 20, dtype=np.int64)
     theta = np.empty((10, 3))
     sv.relative_rotations(q, la, lb, R, theta)

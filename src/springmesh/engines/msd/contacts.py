@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from springmesh.engines.msd.solver import contact_motion, njit
+from springmesh.engines.msd.solver import contact_motion, njit, rotate_by
 
 BOX, SPHERE = 0, 1
 KEY_STRIDE = 1 << 24  # contact key = side A code * stride + side B code (B: body + 1, world 0)
@@ -203,13 +203,18 @@ def find_contacts(
 
 
 @njit(cache=True)
-def carry_contacts(keys, normal, prev_keys, prev_slip, prev_lambda, slip, lam):
+def carry_contacts(keys, normal, prev_keys, prev_slip, prev_lambda, prev_body, turn, slip, lam):
     """Slip and normal force of the contacts that existed in the last step (matched by key,
-    prev_keys sorted), the slip turned into the new tangent plane; new contacts start at 0."""
+    prev_keys sorted); new contacts start at 0. A friction anchor is a point of the body on
+    the contact's side B (``prev_body``; -1: the world): its slip turns with that body's last
+    rotation (``turn``, rotation vectors), then into the new tangent plane."""
     for c in range(keys.shape[0]):
         j = np.searchsorted(prev_keys, keys[c])
         if j < prev_keys.shape[0] and prev_keys[j] == keys[c]:
             sx, sy, sz = prev_slip[j, 0], prev_slip[j, 1], prev_slip[j, 2]
+            b = prev_body[j]
+            if b >= 0:
+                sx, sy, sz = rotate_by(turn[b, 0], turn[b, 1], turn[b, 2], sx, sy, sz)
             sn = sx * normal[c, 0] + sy * normal[c, 1] + sz * normal[c, 2]
             slip[c, 0] = sx - sn * normal[c, 0]
             slip[c, 1] = sy - sn * normal[c, 1]

@@ -240,9 +240,10 @@ class MsdSimulation:
         normal = np.ascontiguousarray(cf[:, 6:9])
         slip, lam = np.zeros((len(ci), 3)), np.zeros(len(ci))
         order = np.argsort(self._contact_keys, kind="stable")
+        turn = self._last_turn if self._last_turn is not None else np.zeros((nb, 3))
         ct.carry_contacts(
-            ci[:, 3], normal, self._contact_keys[order], self._carried_slip()[order],
-            self._contact_lambda[order], slip, lam,
+            ci[:, 3], normal, self._contact_keys[order], self._contact_slip[order],
+            self._contact_lambda[order], self._contact_index[order, 2], turn, slip, lam,
         )  # fmt: skip
         contacts = (
             np.ascontiguousarray(ci[:, 0]), np.ascontiguousarray(ci[:, 1]),
@@ -369,20 +370,6 @@ class MsdSimulation:
     def broken_links(self) -> np.ndarray:
         """(M,) bool in topology link order: the links broken so far."""
         return self._broken.copy()
-
-    def _carried_slip(self) -> np.ndarray:
-        """The last step's contact slips, turned with the body on their side B over that step:
-        a friction anchor is a point of that body, not of the world."""
-        slip, body = (
-            self._contact_slip,
-            self._contact_index[:, 2] if len(self._contact_slip) else None,
-        )
-        if body is None or not (body >= 0).any() or self._last_turn is None:
-            return slip
-        on = body >= 0
-        out = slip.copy()
-        out[on] = Rotation.from_rotvec(self._last_turn[body[on]]).apply(slip[on])
-        return out
 
     def _layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Which unknowns are free, their inverse masses (the fallback descent's scale), and

@@ -770,6 +770,33 @@ def quat_matrices(q, out):
         out[i, 2, 2] = 1 - 2 * (x * x + y * y)
 
 
+@njit(inline="always")
+def rotate_by(ax, ay, az, vx, vy, vz):
+    """v turned by the rotation vector a (Rodrigues' formula; scipy's Rotation.apply does the
+    same outside the kernels, and the tests hold the two together)."""
+    angle = math.sqrt(ax * ax + ay * ay + az * az)
+    if angle < 1e-300:
+        return vx, vy, vz
+    kx, ky, kz = ax / angle, ay / angle, az / angle
+    c, s = math.cos(angle), math.sin(angle)
+    dot_kv = kx * vx + ky * vy + kz * vz
+    cx, cy, cz = ky * vz - kz * vy, kz * vx - kx * vz, kx * vy - ky * vx
+    return (
+        vx * c + cx * s + kx * dot_kv * (1 - c),
+        vy * c + cy * s + ky * dot_kv * (1 - c),
+        vz * c + cz * s + kz * dot_kv * (1 - c),
+    )
+
+
+@njit
+def rotate_vectors(a, v, out):
+    """out[i] = v[i] turned by the rotation vector a[i] (for tests and callers outside)."""
+    for i in range(v.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = rotate_by(
+            a[i, 0], a[i, 1], a[i, 2], v[i, 0], v[i, 1], v[i, 2]
+        )
+
+
 @njit
 def integrate_rotations(q, w, h):
     """q <- exp(h w) q for each unit quaternion (w, x, y, z) and world angular velocity."""
