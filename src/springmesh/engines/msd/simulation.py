@@ -149,7 +149,6 @@ class MsdSimulation:
                 mat.limit_factor * k, mat.limit_factor * c, np.zeros((m, 3)),
             )  # fmt: skip
             self._springs = (none_i, none_i, none3, *(np.zeros(0),) * 4)
-            self._link_ends = (la, lb)
         else:
             if mat.spring_model == "axial":
                 offset = np.zeros((m, 3))
