@@ -24,6 +24,12 @@ The models (see ../shared/reference/unity-original.md):
 
 Dampers act on the rate of the same variable: along the link direction for the Spring Joint,
 while its spring acts (PhysX's distance joint), and on every axis for the drives.
+
+Each law is a scalar function compiled by numba (``range_spring_1``, ``axial_damper_1``,
+``drive_1``, ``soft_limit_1``), which an engine's kernels call inside their own loops (msd);
+the array functions here loop over the same scalars for the oracle and the measurements.
+The original's strain-dependent coefficients and the tearing rule are here too
+(``link_strain``, ``strain_coefficients``, ``torn``).
 """
 
 from __future__ import annotations
