@@ -157,6 +157,16 @@ def capabilities_of(sim_or_class: Any) -> tuple[str, ...]:
     return tuple(out)
 
 
+def distribution_version(package: str) -> str:
+    """The installed version of an engine's package, or "not installed"."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(package)
+    except PackageNotFoundError:  # pragma: no cover - only without the package
+        return "not installed"
+
+
 # -- the arguments every engine checks the same way ------------------------------------------
 def check_point(name: str, value: Any) -> np.ndarray:
     """Three finite numbers (a position) as a float array."""

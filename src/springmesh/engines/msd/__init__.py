@@ -8,10 +8,8 @@ and ``create``. The method and its measurements: docs/engine.md.
 from __future__ import annotations
 
 import dataclasses
-from importlib.metadata import PackageNotFoundError
-from importlib.metadata import version as _dist_version
 
-from springmesh.engines.protocol import EngineOptions
+from springmesh.engines.protocol import EngineOptions, distribution_version
 from springmesh.errors import UnsupportedSceneError, check_int, check_positive
 from springmesh.scene import Scene
 
@@ -52,10 +50,7 @@ class Options(EngineOptions):
 
 def version() -> str:
     """The version of the package the kernels are compiled with (the solver is springmesh's)."""
-    try:
-        return _dist_version(PACKAGE)
-    except PackageNotFoundError:  # pragma: no cover - only without the package
-        return "not installed"
+    return distribution_version(PACKAGE)
 
 
 def settings(options: Options) -> str:

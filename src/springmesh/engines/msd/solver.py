@@ -614,16 +614,6 @@ def precondition(r, z, n, n_rot, node_inv, rot_inv, body_inv, free):
 
 
 @njit
-def scaled_norm(g, inv_mass, free):
-    """max |g_j| / m_j over the free unknowns: the residual as a velocity error [m/s]."""
-    out = 0.0
-    for j in range(g.shape[0]):
-        if free[j]:
-            out = max(out, abs(g[j]) * inv_mass[j])
-    return out
-
-
-@njit
 def change(u, u0, free):
     """max |u_j - u0_j| over the free unknowns: how much the step changes the velocities."""
     out = 0.0

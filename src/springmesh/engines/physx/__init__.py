@@ -7,10 +7,8 @@ which imports the realization in ``simulation.py``.
 from __future__ import annotations
 
 import dataclasses
-from importlib.metadata import PackageNotFoundError
-from importlib.metadata import version as _dist_version
 
-from springmesh.engines.protocol import EngineOptions
+from springmesh.engines.protocol import EngineOptions, distribution_version
 from springmesh.errors import UnsupportedSceneError, check_choice
 from springmesh.scene import Scene
 
@@ -56,10 +54,7 @@ class Options(EngineOptions):
 
 
 def version() -> str:
-    try:
-        return _dist_version(PACKAGE)
-    except PackageNotFoundError:  # pragma: no cover - only without the package
-        return "not installed"
+    return distribution_version(PACKAGE)
 
 
 def settings(options: Options) -> str:
