@@ -201,3 +201,15 @@ def test_axial_spring_has_its_rest_length():
         return float(np.sum(k[mine] * (length - horiz) * z / length)) - 0.2 * 9.81
 
     assert sag == pytest.approx(brentq(net_up, 1e-6, 10.0), rel=0.01)
+
+
+def test_a_link_too_stiff_for_physx_says_so_in_the_result():
+    top = sm.grid((4, 4))
+    stiff = sm.Material(k=1e7, spring_model="axial", freeze_rotation=True)
+    result, sim = run_scene(Scene(top, stiff, (Box(edge=1.0, mass=1.0),)), "physx")
+    assert "under-delivers" in result.reason and "376" in result.reason
+    assert result.diagnostics["stiffness"] == pytest.approx(376, rel=0.01)
+    soft = sm.Material(spring_model="axial", freeze_rotation=True)
+    result, _ = run_scene(Scene(top, soft, (Box(edge=1.0, mass=1.0),)), "physx", None,
+                          RestCriterion(max_time=20))  # fmt: skip
+    assert result.diagnostics["warnings"] == [] and "under-delivers" not in result.reason

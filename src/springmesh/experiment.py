@@ -79,9 +79,11 @@ def run_scene(
     diagnostics = getattr(sim, "diagnostics", None)
     diagnostics = diagnostics.to_dict() if diagnostics is not None else None
     reason = run.reason
+    # A result the solver cannot fully vouch for says so where the reason is read.
     if diagnostics and diagnostics.get("unconverged_steps"):
-        # A result the solver cannot fully vouch for says so where the reason is read.
         reason += f" ({diagnostics['unconverged_steps']} steps above the solver's tolerance)"
+    for warning in (diagnostics or {}).get("warnings", ()):
+        reason += f" ({warning})"
     top = scene.topology
     state = sim.state()
     pos = state.node_positions

@@ -72,11 +72,17 @@ def _points(s: State) -> np.ndarray:
     return np.concatenate([s.node_positions[~s.node_pinned], s.object_poses[:, :3]])
 
 
-def stability_hint(scene: Scene) -> str:
-    """Name the likely cause of numerical trouble: the step against the fastest spring."""
+def stiffest_link(scene: Scene) -> tuple[float, float]:
+    """The stiffest link's k [N/m] and dt*sqrt(k/m) of a node on it: the step against the
+    fastest spring (above about 1, an explicit or position-based solver under-delivers it)."""
     k, _ = scene.material.link_coefficients(scene.topology)
     k_max = float(k.max(initial=scene.material.k))
-    omega_dt = scene.dt * math.sqrt(k_max / scene.material.node_mass)
+    return k_max, scene.dt * math.sqrt(k_max / scene.material.node_mass)
+
+
+def stability_hint(scene: Scene) -> str:
+    """Name the likely cause of numerical trouble: the step against the fastest spring."""
+    k_max, omega_dt = stiffest_link(scene)
     return (
         f"dt*sqrt(k_max/m) = {omega_dt:.2f} (dt={scene.dt} s, k_max={k_max:.3g} N/m, "
         f"m={scene.material.node_mass} kg); above ~1 the step is too large for k/m: "

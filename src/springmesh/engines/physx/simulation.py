@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import warnings
 
@@ -46,6 +47,17 @@ _ZERO3 = np.zeros(3)
 
 def _sphere_inertia(m: float, r: float) -> list[float]:
     return [0.4 * m * r * r] * 3
+
+
+@dataclasses.dataclass(frozen=True)
+class PhysxDiagnostics:
+    """What the PhysX realization can say about how far to trust its answer."""
+
+    stiffness: float  # dt*sqrt(k_max/m) of the stiffest link
+    warnings: tuple[str, ...]
+
+    def to_dict(self) -> dict:
+        return {"stiffness": self.stiffness, "warnings": list(self.warnings)}
 
 
 class PhysxSimulation:
@@ -387,6 +399,21 @@ class PhysxSimulation:
                     if n is not None:
                         touched[i].add(n)
         return forces, touched
+
+    @functools.cached_property
+    def diagnostics(self) -> PhysxDiagnostics:
+        """Whether the links are stiffer than PhysX's constraints deliver at this step."""
+        from springmesh.rest import stiffest_link
+
+        _, stiffness = stiffest_link(self.scene)
+        warnings = ()
+        if stiffness > 1.0:
+            # Measured: 5x the oracle's sag at 3.2 (the Fig. 4 cloth), 26x its D_mean at 376.
+            warnings = (
+                f"PhysX under-delivers links this stiff (dt*sqrt(k_max/m) = {stiffness:.3g} "
+                "> 1): its deflections come out too large; the msd engine solves them",
+            )
+        return PhysxDiagnostics(stiffness, warnings)
 
     @functools.cached_property
     def _node_index(self) -> dict[int, int]:
