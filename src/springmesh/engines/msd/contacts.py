@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from springmesh.engines.msd.solver import contact_motion, njit, rotate_by
+from springmesh.engines.msd.solver import contact_motion, njit, rotate_by, turn, turn_back
 
 BOX, SPHERE = 0, 1
 KEY_STRIDE = 1 << 24  # contact key = side A code * stride + side B code (B: body + 1, world 0)
@@ -25,10 +25,7 @@ def _point_vs_box(px, py, pz, R, X, half, b):
     """Closest approach of point p to box b: (normal out of the box, distance (< 0 inside),
     the box's surface point relative to its centre, world frame)."""
     dx, dy, dz = px - X[b, 0], py - X[b, 1], pz - X[b, 2]
-    # local coordinates: R^T d
-    lx = R[b, 0, 0] * dx + R[b, 1, 0] * dy + R[b, 2, 0] * dz
-    ly = R[b, 0, 1] * dx + R[b, 1, 1] * dy + R[b, 2, 1] * dz
-    lz = R[b, 0, 2] * dx + R[b, 1, 2] * dy + R[b, 2, 2] * dz
+    lx, ly, lz = turn_back(R, b, dx, dy, dz)  # local coordinates
     hx, hy, hz = half[b, 0], half[b, 1], half[b, 2]
     cx, cy, cz = min(max(lx, -hx), hx), min(max(ly, -hy), hy), min(max(lz, -hz), hz)
     ox, oy, oz = lx - cx, ly - cy, lz - cz
@@ -47,12 +44,8 @@ def _point_vs_box(px, py, pz, R, X, half, b):
         else:
             nlz = 1.0 if lz >= 0 else -1.0
             cz, dist = nlz * hz, -ez
-    nx = R[b, 0, 0] * nlx + R[b, 0, 1] * nly + R[b, 0, 2] * nlz
-    ny = R[b, 1, 0] * nlx + R[b, 1, 1] * nly + R[b, 1, 2] * nlz
-    nz = R[b, 2, 0] * nlx + R[b, 2, 1] * nly + R[b, 2, 2] * nlz
-    ax = R[b, 0, 0] * cx + R[b, 0, 1] * cy + R[b, 0, 2] * cz
-    ay = R[b, 1, 0] * cx + R[b, 1, 1] * cy + R[b, 1, 2] * cz
-    az = R[b, 2, 0] * cx + R[b, 2, 1] * cy + R[b, 2, 2] * cz
+    nx, ny, nz = turn(R, b, nlx, nly, nlz)
+    ax, ay, az = turn(R, b, cx, cy, cz)
     return nx, ny, nz, dist, ax, ay, az
 
 
@@ -76,11 +69,7 @@ def _corner(R, X, half, b, c):
     sx = half[b, 0] * (1.0 if c & 1 else -1.0)
     sy = half[b, 1] * (1.0 if c & 2 else -1.0)
     sz = half[b, 2] * (1.0 if c & 4 else -1.0)
-    return (
-        R[b, 0, 0] * sx + R[b, 0, 1] * sy + R[b, 0, 2] * sz,
-        R[b, 1, 0] * sx + R[b, 1, 1] * sy + R[b, 1, 2] * sz,
-        R[b, 2, 0] * sx + R[b, 2, 1] * sy + R[b, 2, 2] * sz,
-    )
+    return turn(R, b, sx, sy, sz)
 
 
 @njit(cache=True)

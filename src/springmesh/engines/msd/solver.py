@@ -105,6 +105,27 @@ def _add_cross_sym(D, i, S, li, rx, ry, rz, scale):
         D[i, e] += scale * (ax * tx + ay * ty + az * tz)
 
 
+# -- rotation matrices R[i] (one per node or body) on vectors -------------------------------
+@njit(inline="always")
+def turn(R, i, x, y, z):
+    """R[i] v: from the frame of node or body i to the world."""
+    return (
+        R[i, 0, 0] * x + R[i, 0, 1] * y + R[i, 0, 2] * z,
+        R[i, 1, 0] * x + R[i, 1, 1] * y + R[i, 1, 2] * z,
+        R[i, 2, 0] * x + R[i, 2, 1] * y + R[i, 2, 2] * z,
+    )
+
+
+@njit(inline="always")
+def turn_back(R, i, x, y, z):
+    """R[i]^T v: from the world into the frame of node or body i."""
+    return (
+        R[i, 0, 0] * x + R[i, 1, 0] * y + R[i, 2, 0] * z,
+        R[i, 0, 1] * x + R[i, 1, 1] * y + R[i, 2, 1] * z,
+        R[i, 0, 2] * x + R[i, 1, 2] * y + R[i, 2, 2] * z,
+    )
+
+
 # -- contact sides ---------------------------------------------------------------------------
 @njit(inline="always")
 def point_velocity(u, body_off, rot_off, node, body, arm, k):
@@ -287,10 +308,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
         a, b = ja[li], jb[li]
         if first:  # the parent's anchor offset turned with it: rho = R_b d0 (world)
             if n_rot > 0:
-                for d in range(3):
-                    rho[li, d] = (
-                        R[b, d, 0] * d0[li, 0] + R[b, d, 1] * d0[li, 1] + R[b, d, 2] * d0[li, 2]
-                    )
+                rho[li, 0], rho[li, 1], rho[li, 2] = turn(R, b, d0[li, 0], d0[li, 1], d0[li, 2])
             else:
                 rho[li, 0], rho[li, 1], rho[li, 2] = d0[li, 0], d0[li, 1], d0[li, 2]
         px, py, pz = rho[li, 0], rho[li, 1], rho[li, 2]
@@ -307,35 +325,20 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
         ez = x0[a, 2] - x0[b, 2] - pz + h * vz
         # into the parent's frame (R_b at the start of the step): e = R^T e_w
         if n_rot > 0:
-            lx = R[b, 0, 0] * ex + R[b, 1, 0] * ey + R[b, 2, 0] * ez
-            ly = R[b, 0, 1] * ex + R[b, 1, 1] * ey + R[b, 2, 1] * ez
-            lz = R[b, 0, 2] * ex + R[b, 1, 2] * ey + R[b, 2, 2] * ez
-            qx = R[b, 0, 0] * vx + R[b, 1, 0] * vy + R[b, 2, 0] * vz
-            qy = R[b, 0, 1] * vx + R[b, 1, 1] * vy + R[b, 2, 1] * vz
-            qz = R[b, 0, 2] * vx + R[b, 1, 2] * vy + R[b, 2, 2] * vz
+            lx, ly, lz = turn_back(R, b, ex, ey, ez)
+            qx, qy, qz = turn_back(R, b, vx, vy, vz)
         else:
             lx, ly, lz, qx, qy, qz = ex, ey, ez, vx, vy, vz
         dr = drive_1(lx, ly, lz, jk[li])  # the linear drive: 1/2 k |e|^2
         lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
         # dampers: c on every axis, the limit's c_l on the axes beyond the limit
-        fx = dr[1] + lm[1] + (jc[li] + (cl[li] if lm[4] > 0.0 else 0.0)) * qx
-        fy = dr[2] + lm[2] + (jc[li] + (cl[li] if lm[5] > 0.0 else 0.0)) * qy
-        fz = dr[3] + lm[3] + (jc[li] + (cl[li] if lm[6] > 0.0 else 0.0)) * qz
-        energy += (
-            dr[0]
-            + lm[0]
-            + 0.5
-            * h
-            * (
-                (jc[li] + (cl[li] if lm[4] > 0.0 else 0.0)) * qx * qx
-                + (jc[li] + (cl[li] if lm[5] > 0.0 else 0.0)) * qy * qy
-                + (jc[li] + (cl[li] if lm[6] > 0.0 else 0.0)) * qz * qz
-            )
-        )
+        cx = jc[li] + (cl[li] if lm[4] > 0.0 else 0.0)
+        cy = jc[li] + (cl[li] if lm[5] > 0.0 else 0.0)
+        cz = jc[li] + (cl[li] if lm[6] > 0.0 else 0.0)
+        fx, fy, fz = dr[1] + lm[1] + cx * qx, dr[2] + lm[2] + cy * qy, dr[3] + lm[3] + cz * qz
+        energy += dr[0] + lm[0] + 0.5 * h * (cx * qx * qx + cy * qy * qy + cz * qz * qz)
         if n_rot > 0:  # back to the world frame: R f
-            gx = h * (R[b, 0, 0] * fx + R[b, 0, 1] * fy + R[b, 0, 2] * fz)
-            gy = h * (R[b, 1, 0] * fx + R[b, 1, 1] * fy + R[b, 1, 2] * fz)
-            gz = h * (R[b, 2, 0] * fx + R[b, 2, 1] * fy + R[b, 2, 2] * fz)
+            gx, gy, gz = turn(R, b, h * fx, h * fy, h * fz)
         else:
             gx, gy, gz = h * fx, h * fy, h * fz
         grad[3 * a] += gx
@@ -528,13 +531,7 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work, free):
                 out[oa + d] += g
                 out[o + d] -= g
     hh = h * h
-    c_node, c_body_a, c_arm_a, c_body_b, c_arm_b = (
-        contacts[0],
-        contacts[1],
-        contacts[2],
-        contacts[3],
-        contacts[4],
-    )
+    c_node, c_body_a, c_arm_a, c_body_b, c_arm_b = contacts[:5]
     for ci in range(c_node.shape[0]):
         ua = point_velocity(p, body_off, rot_c, c_node[ci], c_body_a[ci], c_arm_a, ci)
         ub = point_velocity(p, body_off, rot_c, WORLD, c_body_b[ci], c_arm_b, ci)
@@ -556,13 +553,7 @@ def preconditioner(h, n_rot, bodies, contacts, work, scratch, node_inv, rot_inv,
     body_off = 3 * diag.shape[0] + 3 * n_rot
     hh = h * h
     blocks = bodies[0].copy()
-    c_node, c_body_a, c_arm_a, c_body_b, c_arm_b = (
-        contacts[0],
-        contacts[1],
-        contacts[2],
-        contacts[3],
-        contacts[4],
-    )
+    c_node, c_body_a, c_arm_a, c_body_b, c_arm_b = contacts[:5]
     for ci in range(c_node.shape[0]):
         i = c_node[ci]
         if i >= 0:
@@ -823,5 +814,4 @@ def relative_rotations(q, la, lb, R, out):
         s = math.sqrt(rx * rx + ry * ry + rz * rz)
         f = 2.0 * math.atan2(s, rw) / s if s > 1e-12 else 2.0
         tx, ty, tz = f * rx, f * ry, f * rz
-        for d in range(3):
-            out[li, d] = R[b, d, 0] * tx + R[b, d, 1] * ty + R[b, d, 2] * tz
+        out[li, 0], out[li, 1], out[li, 2] = turn(R, b, tx, ty, tz)
