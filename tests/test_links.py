@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -13,9 +13,13 @@ vectors = arrays(np.float64, (5, 3), elements=st.floats(-3, 3))
 bounds = st.tuples(st.floats(0, 2), st.floats(0, 2)).map(sorted)
 
 
-def _numeric_grad(energy, w, h=1e-6):
+def _numeric_grad(energy, w, rel=1e-6):
+    """Central differences, the step scaled to each vector's length: near the origin the
+    direction w/|w| turns within a fixed step (found by hypothesis: |w| = 1.06e-4 with a
+    step of 1e-6 gave a 1.7e-5 truncation error)."""
     g = np.zeros_like(w)
     for i in range(w.shape[0]):
+        h = rel * max(float(np.linalg.norm(w[i])), 1e-2)
         for j in range(3):
             d = np.zeros_like(w)
             d[i, j] = h
@@ -25,6 +29,7 @@ def _numeric_grad(energy, w, h=1e-6):
 
 @settings(max_examples=60, deadline=None)
 @given(vectors, bounds, st.floats(0.1, 100))
+@example(np.full((5, 3), 6.10351562e-05), [1.0, 1.0], 1.0)  # |w| just clear of the origin
 def test_range_spring_gradient_is_the_energy_slope_and_hessian_is_psd(w, lohi, k):
     lo, hi = lohi
     t = links.range_spring(w, lo, hi, k)
