@@ -39,6 +39,7 @@ from springmesh.scene import Scene
 _MODULES: dict[str, str] = {
     "physx": "springmesh.engines.physx",
     "msd": "springmesh.engines.msd",
+    "mujoco": "springmesh.engines.mujoco",
 }
 ENGINES: tuple[str, ...] = tuple(_MODULES)
 DEFAULT_ENGINE = "physx"

@@ -1,0 +1,90 @@
+"""mujoco: the material in MuJoCo's own elements (bodies, slide and hinge joints, tendons).
+
+This module is light (no MuJoCo import): options, what the engine realises, and ``create``.
+The MJCF text is written by ``mjcf`` (also behind ``springmesh export … --out x.xml``); the
+realization and its measurements: docs/mujoco.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from springmesh.engines.protocol import EngineOptions, distribution_version
+from springmesh.errors import UnsupportedSceneError, check_choice, check_int, check_positive
+from springmesh.scene import Scene
+
+SUMMARY = "MuJoCo: nodes as bodies on slide (and hinge) joints, links as spatial and fixed tendons"
+PACKAGE = "mujoco"
+CAPABILITIES = ("runtime-edits", "kinematic-bodies", "tearing")
+
+INTEGRATORS = ("implicitfast", "implicit", "Euler", "RK4")
+SOLVERS = ("Newton", "CG", "PGS")
+CONES = ("pyramidal", "elliptic")
+
+
+@dataclasses.dataclass(frozen=True)
+class Options(EngineOptions):
+    """MuJoCo's <option> settings.
+
+    - ``integrator``: "implicitfast" (default) treats every damper (tendon, joint) implicitly;
+      the material's dampers (c / m = 100 /s per link at the paper's values) make "Euler"
+      unstable at dt = 0.01 (measured: the paper's workload blows up in 0.1 s).
+    - ``solver``, ``iterations``, ``tolerance``: the contact solver (Newton: 1.3x CG, 1.8x
+      PGS on the paper's workload, and PGS lost the cube there).
+    - ``cone``: friction cone; ``noslip_iterations``: MuJoCo's post-pass against creep.
+    - ``contact_timeconst`` [s] and ``contact_dampratio``: every contact's solref (MuJoCo's
+      defaults; MuJoCo keeps the time constant >= 2 dt).
+    """
+
+    integrator: str = "implicitfast"
+    solver: str = "Newton"
+    iterations: int = 100
+    tolerance: float = 1e-8
+    cone: str = "pyramidal"
+    noslip_iterations: int = 0
+    contact_timeconst: float = 0.02
+    contact_dampratio: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_choice("integrator", self.integrator, INTEGRATORS)
+        check_choice("solver", self.solver, SOLVERS)
+        check_int("iterations", self.iterations, 1)
+        check_positive("tolerance", self.tolerance, allow_zero=True)
+        check_choice("cone", self.cone, CONES)
+        check_int("noslip_iterations", self.noslip_iterations, 0)
+        check_positive("contact_timeconst", self.contact_timeconst)
+        check_positive("contact_dampratio", self.contact_dampratio)
+
+    def solver_settings(self):
+        from springmesh.engines.mujoco.mjcf import Solver
+
+        return Solver(**self.to_dict())
+
+
+def version() -> str:
+    return distribution_version(PACKAGE)
+
+
+def settings(options: Options) -> str:
+    """What the options mean, in words (for reports)."""
+    return (
+        f"{options.integrator} integrator, {options.solver} solver ({options.iterations} "
+        f"iterations), {options.cone} cone, contact time constant {options.contact_timeconst:g} s"
+    )
+
+
+def check_scene(scene: Scene, options: Options) -> None:
+    """Refuse, by name, what the MuJoCo realization cannot do."""
+    mat = scene.material
+    bouncy = [o.name for o in scene.objects if o.bounciness > 0]
+    if mat.bounciness > 0 or bouncy:
+        what = "the material" if mat.bounciness > 0 else f"object {bouncy[0]!r}"
+        raise UnsupportedSceneError(
+            f"mujoco's contacts have no restitution coefficient: bounciness of {what} must be 0"
+        )
+
+
+def create(scene: Scene, options: Options):
+    from springmesh.engines.mujoco.simulation import MujocoSimulation
+
+    return MujocoSimulation(scene, options)

@@ -1,0 +1,226 @@
+"""A springmesh scene as MJCF: the material in MuJoCo's own elements, as text.
+
+Used by the ``mujoco`` engine (which compiles it) and by ``springmesh export … --out x.xml``
+(a standalone model, or one to attach to a robot's). No MuJoCo import here: it writes text.
+
+The realization (see docs/mujoco.md):
+
+- node i: body ``node_i`` with a sphere geom (mass m, so MuJoCo's inertia 2/5 m r^2 is
+  PhysX's) and a site ``node_i`` at its centre. Free nodes translate on three slide joints
+  (linear drag as their damping, m * drag); a Configurable Joint node that rotates adds a
+  ball joint (angular drag, I * drag). Fixed nodes are static bodies (no joint). Gravity is
+  cancelled per body (``gravcomp="1"``) where the material's nodes feel none.
+- link j (nodes a, b), Spring Joint: a spatial tendon ``link_j`` with the link's k and c.
+  axial: between the two centres, ``springlength`` the rest length. unity: from a's centre to
+  a site ``link_j`` on b where a's centre started (the auto-configured anchors, coincident
+  at the start), ``springlength="lo hi"`` Unity's [min - tolerance, max + tolerance]: a
+  tendon spring with a dead band is exactly the range spring of ``springmesh.links``.
+- link j, Configurable Joint: a site ``link_j`` on b where a's centre started and six
+  position actuators ``link_j_x`` … ``link_j_rz`` from a's centre site to it (site
+  transmission with refsite): their lengths are the anchor error e in b's frame and the
+  relative rotation vector, so bias -k e - c de/dt and -k_s theta - c_s dtheta/dt are the
+  linear and angular drives of ``springmesh.links`` (the soft linear limit is not realised).
+- Links between two fixed nodes are left out (they can never act), as in PhysX.
+- Mesh colliders never meet each other: node geoms have contype 1 / conaffinity 2, every
+  other geom 3 / 3 (MuJoCo collides a pair iff ct1 & ca2 or ct2 & ca1).
+- Objects: ``object_k`` bodies with a free joint and a box or sphere geom; the ground: a plane
+  geom ``ground``. Friction: MuJoCo takes the larger of the two geoms' values (PhysX, as
+  Unity, their mean).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from springmesh import links
+from springmesh.scene import Box, RigidObject, Scene, Sphere
+
+NODE_CONTACT = 'contype="1" conaffinity="2"'
+OTHER_CONTACT = 'contype="3" conaffinity="3"'
+# Actuator suffixes of a Configurable Joint and their gear (translation then rotation).
+CJ_AXES = ("x", "y", "z", "rx", "ry", "rz")
+
+
+@dataclasses.dataclass(frozen=True)
+class Solver:
+    """MuJoCo's <option> settings the engine chose (see the engine's Options)."""
+
+    integrator: str = "implicitfast"
+    solver: str = "Newton"
+    iterations: int = 100
+    tolerance: float = 1e-8
+    cone: str = "pyramidal"
+    noslip_iterations: int = 0
+    contact_timeconst: float | None = None  # None: 2 dt, the stiffest MuJoCo keeps stable
+    contact_dampratio: float = 1.0
+
+
+def _f(x) -> str:
+    """One number as MJCF text (repr-exact)."""
+    return repr(float(x))
+
+
+def _v(a) -> str:
+    """Numbers as MJCF text: repr-exact floats, space-separated."""
+    return " ".join(repr(float(x)) for x in np.ravel(a))
+
+
+def rotating(scene: Scene) -> bool:
+    """Whether the free nodes rotate: Configurable Joints whose rotation is not frozen (a
+    Spring Joint's law holds its nodes' rotation, as in ``links``)."""
+    mat = scene.material
+    return mat.joint == "configurable" and not mat.freeze_rotation
+
+
+def built_links(scene: Scene) -> np.ndarray:
+    """Indices of the links realised: all but those between two fixed nodes."""
+    a, b = scene.topology.links.T
+    return np.flatnonzero(~(scene.fixed[a] & scene.fixed[b]))
+
+
+def _object_xml(k: int, o: RigidObject, position: np.ndarray, solref: str) -> str:
+    if isinstance(o, Box):
+        shape = f'type="box" size="{_v(o.half_size)}"'
+    else:
+        assert isinstance(o, Sphere)
+        shape = f'type="sphere" size="{_f(o.radius)}"'
+    return (
+        f'<body name="object_{k}" pos="{_v(position)}" quat="{_v(o.quaternion)}">'
+        f'<freejoint name="object_{k}"/>'
+        f'<geom name="object_{k}" {shape} mass="{_f(o.mass)}" friction="{_f(o.friction)} 0 0" '
+        f'condim="3" solref="{solref}" {OTHER_CONTACT}/></body>'
+    )
+
+
+def scene_xml(
+    scene: Scene,
+    solver: Solver | None = None,
+    *,
+    model_name: str = "springmesh",
+    with_objects: bool = True,
+    with_ground: bool = True,
+    extra_objects: tuple[tuple[RigidObject, np.ndarray], ...] = (),
+) -> str:
+    """The scene as a standalone MJCF model (text). ``extra_objects``: (object, position)
+    pairs added after the scene's own (the engine's run-time drops)."""
+    s = solver or Solver()
+    top, mat = scene.topology, scene.material
+    fixed = scene.fixed
+    dt = scene.dt
+    tc = 2 * dt if s.contact_timeconst is None else s.contact_timeconst
+    solref = f"{_f(tc)} {_f(s.contact_dampratio)}"
+    radius = mat.radius(top)
+    m = mat.node_mass
+    inertia = 0.4 * m * radius * radius
+    turn = rotating(scene)
+    with_collider = np.ones(top.n_nodes, bool) if mat.colliders == "all" else top.layer == 0
+    k, c = mat.link_coefficients(top)
+    built = built_links(scene)
+    a_of, b_of = top.links[:, 0], top.links[:, 1]
+    pos = top.positions
+    # Sites on node b where a's centre started: the unity Spring Joint's and every
+    # Configurable Joint's anchor, one per link.
+    anchored = mat.joint == "configurable" or mat.spring_model == "unity"
+    anchors: dict[int, list[int]] = {}
+    if anchored:
+        for j in built:
+            anchors.setdefault(int(b_of[j]), []).append(int(j))
+
+    out = [
+        f"<mujoco model={quoteattr(model_name)}>",
+        '<compiler angle="radian" autolimits="true" fusestatic="false"/>',
+        f'<option timestep="{_f(dt)}" gravity="0 0 {_f(-scene.gravity)}" '
+        f'integrator="{s.integrator}" solver="{s.solver}" iterations="{s.iterations}" '
+        f'tolerance="{_f(s.tolerance)}" cone="{s.cone}" '
+        f'noslip_iterations="{s.noslip_iterations}"/>',
+        "<default>",
+        f'<default class="node"><geom type="sphere" size="{_f(radius)}" mass="{_f(m)}" '
+        f'friction="{_f(mat.friction)} 0 0" condim="3" solref="{solref}" {NODE_CONTACT}/>'
+        f'<joint type="slide" damping="{_f(m * mat.linear_drag)}"/>'
+        '<site size="0.01"/></default>',
+        "</default>",
+        "<worldbody>",
+    ]
+    if with_ground and scene.ground is not None:
+        g = scene.ground
+        out.append(
+            f'<geom name="ground" type="plane" size="0 0 1" pos="0 0 {_f(g.height)}" '
+            f'friction="{_f(g.friction)} 0 0" condim="3" solref="{solref}" {OTHER_CONTACT}/>'
+        )
+    hinge = f'type="hinge" damping="{_f(inertia * mat.angular_drag)}"'
+    for i in range(top.n_nodes):  # the text of every node: a loop over elements MJCF forces
+        body = [f'<body name="node_{i}" childclass="node" pos="{_v(pos[i])}"']
+        if not mat.node_gravity and not fixed[i]:
+            body.append(' gravcomp="1"')
+        body.append(">")
+        if not fixed[i]:
+            body.append('<joint axis="1 0 0"/><joint axis="0 1 0"/><joint axis="0 0 1"/>')
+            if turn:
+                for axis, v in zip("xyz", ("1 0 0", "0 1 0", "0 0 1"), strict=True):
+                    body.append(f'<joint name="node_{i}_r{axis}" {hinge} axis="{v}"/>')
+        if with_collider[i]:
+            body.append("<geom/>")
+        else:  # mass without a collider
+            body.append(f'<inertial pos="0 0 0" mass="{_f(m)}" diaginertia="{_v([inertia] * 3)}"/>')
+        body.append(f'<site name="node_{i}"/>')
+        for j in anchors.get(i, ()):
+            body.append(f'<site name="link_{j}" pos="{_v(pos[a_of[j]] - pos[i])}"/>')
+        body.append("</body>")
+        out.append("".join(body))
+    objects = [(o, scene.object_position(i)) for i, o in enumerate(scene.objects)]
+    for kk, (o, p) in enumerate([*(objects if with_objects else []), *extra_objects]):
+        out.append(_object_xml(kk, o, p, solref))
+    out.append("</worldbody>")
+
+    if mat.joint == "spring":
+        out.append("<tendon>")
+        if mat.spring_model == "axial":
+            for j in built:
+                out.append(
+                    f'<spatial name="link_{j}" stiffness="{_f(k[j])}" damping="{_f(c[j])}" '
+                    f'springlength="{_f(top.rest_length[j])}"><site site="node_{a_of[j]}"/>'
+                    f'<site site="node_{b_of[j]}"/></spatial>'
+                )
+        else:
+            lo, hi = links.spring_range(mat)
+            for j in built:
+                out.append(
+                    f'<spatial name="link_{j}" stiffness="{_f(k[j])}" damping="{_f(c[j])}" '
+                    f'springlength="{_f(lo)} {_f(hi)}"><site site="node_{a_of[j]}"/>'
+                    f'<site site="link_{j}"/></spatial>'
+                )
+        out.append("</tendon>")
+    else:
+        ks, cs = mat.angular_coefficients(top)
+        out.append("<tendon>")
+        for j in built:  # the linear drive: a zero-length spring on the anchor error
+            out.append(
+                f'<spatial name="link_{j}" stiffness="{_f(k[j])}" damping="{_f(c[j])}" '
+                f'springlength="0"><site site="node_{a_of[j]}"/><site site="link_{j}"/>'
+                "</spatial>"
+            )
+        limit = top.spacing if mat.linear_limit is None else mat.linear_limit
+        for j in built:  # the soft linear limit, as a spring on |e| beyond the limit
+            out.append(
+                f'<spatial name="link_{j}_limit" stiffness="{_f(mat.limit_factor * k[j])}" '
+                f'springlength="0 {_f(limit)}"><site site="node_{a_of[j]}"/>'
+                f'<site site="link_{j}"/></spatial>'
+            )
+        if turn:  # the angular drive: per axis, the difference of the two nodes' angles
+            for j in built:
+                for axis in "xyz":
+                    ends = [
+                        f'<joint joint="node_{n}_r{axis}" coef="{sign}"/>'
+                        for n, sign in ((a_of[j], 1), (b_of[j], -1))
+                        if not fixed[n]
+                    ]
+                    out.append(
+                        f'<fixed name="link_{j}_r{axis}" stiffness="{_f(ks)}" '
+                        f'damping="{_f(cs)}" springlength="0">{"".join(ends)}</fixed>'
+                    )
+        out.append("</tendon>")
+    out.append("</mujoco>")
+    return "\n".join(out) + "\n"

@@ -1,0 +1,419 @@
+"""The MuJoCo realization: the scene's MJCF (``mjcf``) compiled and stepped by MuJoCo.
+
+State comes out of ``qpos``/``qvel`` as numpy arrays in topology order (MuJoCo's body
+positions after ``mj_step`` are those of the step's start). What MuJoCo has no element for
+is done here, vectorised over the model's arrays between steps:
+
+- run-time pins: the node's joints get a huge armature (an immovable body to the contact
+  solver and the implicit dampers) and its coordinates are written back after each step;
+- tearing and strain-dependent links: the tendons' stiffness and damping arrays;
+- a blow-up: MuJoCo resets its data on a non-finite acceleration, so the reset is caught
+  and the state reads NaN from then on (the guard above the engines names the cause).
+Run-time objects and kinematic pads (mocap bodies) are added to the spec and recompiled,
+which keeps the state of everything already there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from springmesh import links
+from springmesh.engines.mujoco import Options, mjcf
+from springmesh.engines.protocol import (
+    State,
+    check_node_forces,
+    check_pad,
+    check_pin_edit,
+    check_point,
+    check_quaternion,
+    drop_position,
+)
+from springmesh.errors import check_index
+from springmesh.scene import RigidObject, Scene
+
+PIN_ARMATURE = 1e9  # times the node's mass (inertia): a pinned node does not yield in a step
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+@functools.cache
+def _quiet() -> None:
+    """MuJoCo prints its warnings; springmesh reads them from the data instead (the CLI's
+    errors are one line)."""
+    mujoco.set_mju_user_warning(lambda msg: None)
+
+
+@dataclasses.dataclass(frozen=True)
+class MujocoDiagnostics:
+    """What the MuJoCo realization can say about how far to trust its answer."""
+
+    stiffness: float  # dt*sqrt(k_max/m) of the stiffest link
+    warnings: tuple[str, ...]
+
+    def to_dict(self) -> dict:
+        return {"stiffness": self.stiffness, "warnings": list(self.warnings)}
+
+
+class MujocoSimulation:
+    """A Scene realised in MuJoCo."""
+
+    engine = "mujoco"
+
+    def __init__(self, scene: Scene, options: Options | None = None) -> None:
+        _quiet()
+        self.scene = scene
+        self.options = options or Options()
+        top, mat = scene.topology, scene.material
+        self._steps = 0
+        self._blown = False
+        self._added: list[RigidObject] = []
+        self._pads: list[np.ndarray] = []  # each kinematic box's target pose (7,)
+        self._forces = np.zeros((top.n_nodes, 3))
+        self._pinned = scene.fixed.copy()
+        self._pin_at: dict[int, np.ndarray] = {}  # run-time pins: node -> its qpos values
+        self._drag: dict[int, np.ndarray] = {}  # node -> where it is to be after the next step
+        self._broken = np.zeros(top.n_links, bool)
+        self._built = mjcf.built_links(scene)
+        self._rotating = mjcf.rotating(scene)
+        self._k0, self._c0 = mat.link_coefficients(top)
+        xml = mjcf.scene_xml(scene, self.options.solver_settings())
+        self.spec = mujoco.MjSpec.from_string(xml)
+        self.model = self.spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self._layout()
+        mujoco.mj_forward(self.model, self.data)
+
+    # -- where things are in the model --------------------------------------------------------
+    def _layout(self) -> None:
+        """Index arrays into qpos / qvel / the tendons (again after every recompile)."""
+        m, top = self.model, self.scene.topology
+        n = top.n_nodes
+        body = np.arange(1, n + 1)  # the nodes are the first bodies after the world
+        assert m.body(n).name == f"node_{n - 1}"
+        self._node_body = body
+        self._free = ~self.scene.fixed
+        jnt = m.body_jntadr[body[self._free]]
+        self._q_trans = m.jnt_qposadr[jnt][:, None] + np.arange(3)  # (F, 3) slide qpos
+        self._v_trans = m.jnt_dofadr[jnt][:, None] + np.arange(3)
+        self._node_origin = m.body_pos[body].copy()
+        per = 6 if self._rotating else 3
+        self._q_node = np.full((n, per), -1)  # every joint coordinate of a node
+        self._q_node[self._free] = m.jnt_qposadr[jnt][:, None] + np.arange(per)
+        self._v_node = np.full((n, per), -1)
+        self._v_node[self._free] = m.jnt_dofadr[jnt][:, None] + np.arange(per)
+        k = len(self.objects)
+        obj_body = np.array([m.body(f"object_{i}").id for i in range(k)], dtype=int)
+        self._obj_body = obj_body
+        self._q_obj = m.jnt_qposadr[m.body_jntadr[obj_body]]
+        self._v_obj = m.jnt_dofadr[m.body_jntadr[obj_body]]
+        self._pad_body = np.array([m.body(f"pad_{i}").id for i in range(len(self._pads))], int)
+        self._q_pad = m.jnt_qposadr[m.body_jntadr[self._pad_body]]
+        self._v_pad = m.jnt_dofadr[m.body_jntadr[self._pad_body]]
+        # body -> node index (-1: not a node), object index, pad index
+        nb = m.nbody
+        self._node_of = np.full(nb, -1)
+        self._node_of[body] = np.arange(n)
+        self._obj_of = np.full(nb, -1)
+        self._obj_of[obj_body] = np.arange(k)
+        self._pad_of = np.full(nb, -1)
+        self._pad_of[self._pad_body] = np.arange(len(self._pads))
+        # Tendons of each built link, in the order mjcf writes them.
+        b = len(self._built)
+        self._ten_link = np.arange(b)  # the link's own tendon (spring or linear drive)
+        self._ten_limit = (
+            np.arange(b, 2 * b) if self.scene.material.joint == "configurable" else None
+        )
+        self._apply_model_edits()
+
+    def _apply_model_edits(self) -> None:
+        """What lives in the model's arrays rather than the MJCF: pins, broken links."""
+        m, mat = self.model, self.scene.material
+        arm = np.zeros(m.nv)
+        for i in self._pin_at:
+            dofs = self._v_node[i]
+            arm[dofs[:3]] = PIN_ARMATURE * mat.node_mass
+            arm[dofs[3:]] = (
+                PIN_ARMATURE * 0.4 * mat.node_mass * mat.radius(self.scene.topology) ** 2
+            )
+        for v in self._v_pad:  # a kinematic box: its 6 dofs do not yield either
+            arm[v : v + 6] = PIN_ARMATURE
+        m.dof_armature[:] = arm
+        self._set_coefficients()
+
+    def _set_coefficients(self, strain: np.ndarray | None = None) -> None:
+        """Tendon stiffness and damping of every built link: the material's (strain-dependent
+        where it says so), zero where torn."""
+        m, mat = self.model, self.scene.material
+        k, c = self._k0[self._built], self._c0[self._built]
+        if strain is not None:
+            k, c = links.strain_coefficients(k, c, strain[self._built], mat)
+        alive = ~self._broken[self._built]
+        m.tendon_stiffness[self._ten_link] = k * alive
+        m.tendon_damping[self._ten_link] = c * alive
+        if self._ten_limit is not None:
+            m.tendon_stiffness[self._ten_limit] = mat.limit_factor * k * alive
+            if self._rotating:
+                ks, cs = mat.angular_coefficients(self.scene.topology)
+                b = len(self._built)
+                rot = 2 * b + np.arange(3 * b)
+                m.tendon_stiffness[rot] = ks * np.repeat(alive, 3)
+                m.tendon_damping[rot] = cs * np.repeat(alive, 3)
+
+    # -- the protocol -------------------------------------------------------------------------
+    @property
+    def objects(self) -> tuple[RigidObject, ...]:
+        return (*self.scene.objects, *self._added)
+
+    @property
+    def time(self) -> float:
+        return self._steps * self.scene.dt
+
+    def step(self, n: int = 1) -> None:
+        m, d = self.model, self.data
+        mat = self.scene.material
+        per_step = bool(self._pin_at or self._pads) or mat.strain_dependent or mat.tears
+        if not per_step and not self._blown:
+            before = d.warning[_BADQACC].number
+            mujoco.mj_step(m, d, nstep=int(n))
+            self._steps += int(n)
+            self._blown |= d.warning[_BADQACC].number > before
+            return
+        for _ in range(int(n)):
+            if mat.strain_dependent:
+                self._set_coefficients(links.link_strain(*self._law_args()))
+            self._pin_velocities()
+            before = d.warning[_BADQACC].number
+            mujoco.mj_step(m, d)
+            self._steps += 1
+            self._blown |= d.warning[_BADQACC].number > before
+            self._hold_pins()
+            if mat.tears:
+                self._tear()
+
+    def _law_args(self):
+        s = self.state()
+        return self.scene.topology, self.scene.material, s.node_positions, self._node_quats()
+
+    def _node_quats(self) -> np.ndarray | None:
+        """(N, 4) node orientations (w, x, y, z) from their hinge angles, or None."""
+        if not self._rotating:
+            return None
+        angles = np.zeros((self.scene.topology.n_nodes, 3))
+        angles[self._free] = self.data.qpos[self._q_node[self._free, 3:]]
+        # Hinges x, y, z in one body compose in the body's turning frame: intrinsic XYZ.
+        return Rotation.from_euler("XYZ", angles).as_quat(scalar_first=True)
+
+    def _pin_velocities(self) -> None:
+        """Velocities of the pinned nodes and kinematic boxes over the coming step: what
+        takes them to their targets (zero for one held still), so contacts and dampers see
+        them move."""
+        qpos, qvel = self.data.qpos, self.data.qvel
+        dt = self.scene.dt
+        for i, target in enumerate(self._pads):
+            q, v = self._q_pad[i], self._v_pad[i]
+            qvel[v : v + 3] = (target[:3] - qpos[q : q + 3]) / dt
+            now = Rotation.from_quat(qpos[q + 3 : q + 7], scalar_first=True)
+            turn = now.inv() * Rotation.from_quat(target[3:], scalar_first=True)
+            qvel[v + 3 : v + 6] = turn.as_rotvec() / dt  # a free joint's: in the body frame
+        for i, at in self._pin_at.items():
+            v = np.zeros(self._v_node.shape[1])
+            if i in self._drag:
+                v[:3] = (self._drag[i] - self._node_origin[i] - at[:3]) / self.scene.dt
+            qvel[self._v_node[i]] = v
+
+    def _hold_pins(self) -> None:
+        qpos, qvel = self.data.qpos, self.data.qvel
+        for i, target in enumerate(self._pads):
+            q, v = self._q_pad[i], self._v_pad[i]
+            qpos[q : q + 7] = target
+            qvel[v : v + 6] = 0.0
+        for i, at in self._pin_at.items():
+            if i in self._drag:
+                at[:3] = self._drag.pop(i) - self._node_origin[i]
+            qpos[self._q_node[i]] = at
+            qvel[self._v_node[i]] = 0.0
+
+    def _tear(self) -> None:
+        now = links.torn(*self._law_args()) & ~self._broken
+        now[np.setdiff1d(np.arange(len(now)), self._built)] = False
+        if now.any():
+            self._broken |= now
+            self._set_coefficients()
+
+    def broken_links(self) -> np.ndarray:
+        """(M,) bool in topology link order: the links broken so far."""
+        return self._broken.copy()
+
+    def state(self) -> State:
+        d = self.data
+        pos = self._node_origin.copy()
+        vel = np.zeros_like(pos)
+        pos[self._free] += d.qpos[self._q_trans]
+        vel[self._free] = d.qvel[self._v_trans]
+        q = d.qpos[self._q_obj[:, None] + np.arange(7)] if len(self._q_obj) else np.zeros((0, 7))
+        v = d.qvel[self._v_obj[:, None] + np.arange(6)] if len(self._v_obj) else np.zeros((0, 6))
+        v = v.copy()
+        if len(v):  # a free joint's angular velocity is in the body's frame: turn it to world
+            v[:, 3:] = Rotation.from_quat(q[:, 3:], scalar_first=True).apply(v[:, 3:])
+        if self._blown:
+            pos = np.full_like(pos, np.nan)
+        return State(
+            time=self.time,
+            node_positions=pos,
+            node_velocities=vel,
+            node_pinned=self._pinned,
+            object_poses=q,
+            object_velocities=v,
+        )
+
+    def _contacts(self):
+        """Each contact of the last step: (body 1, body 2, world force on body 2 [N])."""
+        m, d = self.model, self.data
+        n = d.ncon
+        if n == 0:
+            return np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3))
+        geom = d.contact.geom[:n]
+        b1, b2 = m.geom_bodyid[geom[:, 0]], m.geom_bodyid[geom[:, 1]]
+        return b1, b2, geom
+
+    def _contact_force(self, i: int) -> np.ndarray:
+        """World force that contact i's first geom exerts on its second [N]."""
+        f6 = np.zeros(6)
+        mujoco.mj_contactForce(self.model, self.data, i, f6)
+        frame = self.data.contact.frame[i].reshape(3, 3)  # rows: normal, tangents
+        return frame.T @ f6[:3]
+
+    def _net_forces(self, owner: np.ndarray, count: int, touched: list[set[int]] | None = None):
+        """(count, 3) net contact force on each owner (indexed per body by ``owner``)."""
+        out = np.zeros((count, 3))
+        b1, b2, _ = self._contacts()
+        if count == 0 or len(b1) == 0:
+            return out
+        hits = np.flatnonzero((owner[b1] >= 0) | (owner[b2] >= 0))
+        for i in hits:  # only the contacts of the owners: few
+            f = self._contact_force(int(i))
+            for body, other, sign in ((b2[i], b1[i], 1.0), (b1[i], b2[i], -1.0)):
+                o = owner[body]
+                if o >= 0:
+                    out[o] += sign * f
+                    if touched is not None and self._node_of[other] >= 0 and np.any(f):
+                        touched[o].add(int(self._node_of[other]))
+        return out
+
+    def contact_forces(self) -> np.ndarray:
+        """(K, 3) net contact force on each object during the last step [N]."""
+        return self._net_forces(self._obj_of, len(self.objects))
+
+    def set_node_forces(self, forces: np.ndarray | None) -> None:
+        n = self.scene.topology.n_nodes
+        f = np.zeros((n, 3)) if forces is None else check_node_forces(forces, n)
+        self._forces = f
+        self.data.xfrc_applied[self._node_body, :3] = f
+
+    def node_forces(self) -> np.ndarray:
+        return self._forces.copy()
+
+    @functools.cached_property
+    def diagnostics(self) -> MujocoDiagnostics:
+        """Whether the links are stiffer than MuJoCo's explicit springs deliver at this step."""
+        from springmesh.rest import stiffest_link
+
+        _, stiffness = stiffest_link(self.scene)
+        warnings = ()
+        if stiffness > 1.0:
+            warnings = (
+                f"MuJoCo integrates springs explicitly (dt*sqrt(k_max/m) = {stiffness:.3g} > 1): "
+                "the answer may be unstable or inaccurate; the msd engine solves them",
+            )
+        return MujocoDiagnostics(stiffness, warnings)
+
+    # -- capabilities ---------------------------------------------------------------------------
+    def _recompile(self) -> None:
+        self.model, self.data = self.spec.recompile(self.model, self.data)
+        self._layout()
+        self.data.xfrc_applied[self._node_body, :3] = self._forces
+
+    def add_object(
+        self, obj: RigidObject, position: tuple[float, float, float] | None = None
+    ) -> int:
+        """Drop a new rigid object into the running simulation (at ``position``, or placed
+        above the mesh and the objects as they are now); ``scene`` stays as it was built."""
+        at = drop_position(self, obj, position)
+        k = len(self.objects)
+        s = self.options.solver_settings()
+        xml = mjcf._object_xml(k, obj, at, f"{s.contact_timeconst!r} {s.contact_dampratio!r}")
+        part = mujoco.MjSpec.from_string(f"<mujoco><worldbody>{xml}</worldbody></mujoco>")
+        frame = self.spec.worldbody.add_frame()
+        frame.attach_body(part.body(f"object_{k}"), "", "")
+        self._added.append(obj)
+        self._recompile()
+        return k
+
+    def set_node_pinned(self, index: int, pinned: bool) -> None:
+        """Pin a node where it is (its joints held) or release it."""
+        check_pin_edit(self, index, bool(pinned))
+        if self._pinned[index] == bool(pinned):
+            return
+        if pinned:
+            self._pin_at[index] = self.data.qpos[self._q_node[index]].copy()
+            self.data.qvel[self._v_node[index]] = 0.0
+        else:
+            del self._pin_at[index]
+            self._drag.pop(index, None)
+        self._pinned[index] = bool(pinned)
+        self._apply_model_edits()
+
+    def move_pinned_node(self, index: int, position) -> None:
+        """Drag a pinned node: it reaches ``position`` over the next step."""
+        check_pin_edit(self, index)
+        self._drag[int(index)] = check_point("position", position)
+
+    def add_kinematic_box(
+        self,
+        half_size,
+        position,
+        quaternion=(1.0, 0.0, 0.0, 0.0),
+        friction: float = 1.0,
+        name: str = "pad",
+    ) -> int:
+        """A kinematic box (a gripper pad) that touches nodes and objects; its index.
+
+        Not a mocap body: MuJoCo gives a mocap body no velocity, so its contacts neither push
+        nor carry by friction (measured: a pad at 1 m/s left a ball where it was). It is a
+        free body of huge armature, driven to its target each step with the velocity that
+        takes it there, and put exactly there after the step."""
+        h = check_pad(half_size, friction)
+        at, q = check_point("position", position), check_quaternion(quaternion)
+        i = len(self._pads)
+        s = self.options.solver_settings()
+        body = self.spec.worldbody.add_body(name=f"pad_{i}", pos=at, quat=q, gravcomp=1.0)
+        body.add_freejoint(name=f"pad_{i}")
+        body.add_geom(
+            name=f"pad_{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=h, mass=1.0,
+            friction=[friction, 0, 0], condim=3, contype=3, conaffinity=3,
+            solref=[s.contact_timeconst, s.contact_dampratio],
+        )  # fmt: skip
+        self._pads.append(np.concatenate([at, q]))
+        self._recompile()
+        return i
+
+    def set_kinematic_target(self, index: int, position, quaternion=(1.0, 0.0, 0.0, 0.0)) -> None:
+        """Where box ``index`` will be after the next step (moved there, not teleported)."""
+        i = check_index("kinematic box", index, len(self._pads))
+        at, q = check_point("position", position), check_quaternion(quaternion)
+        self._pads[i] = np.concatenate([at, q])
+
+    def kinematic_poses(self) -> np.ndarray:
+        """(P, 7) poses of the kinematic boxes: position then quaternion (w, x, y, z)."""
+        q = self._q_pad[:, None] + np.arange(7)
+        return self.data.qpos[q].copy() if len(q) else np.zeros((0, 7))
+
+    def kinematic_contact_forces(self) -> tuple[np.ndarray, list[set[int]]]:
+        """(P, 3) contact force on each box over the last step [N], and the nodes it touched."""
+        touched: list[set[int]] = [set() for _ in self._pads]
+        forces = self._net_forces(self._pad_of, len(self._pads), touched)
+        return forces, touched
