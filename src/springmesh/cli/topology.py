@@ -10,6 +10,8 @@ from springmesh.cli.options import (
     JsonOut,
     KindArg,
     build_topology,
+    material_options,
+    parse_assignments,
     topology_options,
 )
 from springmesh.cli.output import emit
@@ -40,23 +42,56 @@ def table1(
 
 
 @topology_options()
+@material_options()
 def export(
     kind: KindArg,
-    out: Annotated[Path, typer.Option(help="Output file: .obj, .ply, .json or .npz.")],
+    out: Annotated[
+        Path, typer.Option(help="Output file: .obj, .ply, .json, .npz, or .xml (MuJoCo MJCF).")
+    ],
     topology_params: dict[str, Any],
+    material: dict[str, Any],
     template: Annotated[
         Path | None, typer.Option(help="Start from node positions in a template JSON.")
     ] = None,
+    cube_mass: Annotated[
+        float, typer.Option(help="MJCF: a load cube of this mass [kg] above the mesh; 0: none.")
+    ] = 0.0,
+    cube_edge: Annotated[float, typer.Option(help="MJCF: the load cube's edge [m].")] = 1.0,
+    ground: Annotated[
+        float | None, typer.Option(help="MJCF: a ground plane at this height [m].")
+    ] = None,
+    mujoco_option: Annotated[
+        list[str] | None,
+        typer.Option(help="MJCF: a mujoco engine option, KEY=VALUE (repeat)."),
+    ] = None,
     as_json: JsonOut = False,
 ) -> None:
-    """Export a topology as a surface mesh (OBJ, PLY) or a lossless description (JSON, NPZ)."""
+    """Export a topology as a surface mesh (OBJ, PLY) or a lossless description (JSON, NPZ),
+    or the material (topology, material, optional ground and cube) as MuJoCo MJCF (.xml)."""
     from springmesh import io
 
     top = build_topology(kind, topology_params)
     if template is not None:
         top = top.with_positions(io.load_template(template))
-    path = io.export(top, out)
-    emit({"out": str(path), "nodes": top.n_nodes, "triangles": len(top.triangles)}, as_json)
+    if out.suffix.lower() != ".xml":
+        path = io.export(top, out)
+        emit({"out": str(path), "nodes": top.n_nodes, "triangles": len(top.triangles)}, as_json)
+        return
+    from springmesh.engines import make_options
+    from springmesh.engines.mujoco import mjcf
+    from springmesh.errors import check_positive
+    from springmesh.material import Material
+    from springmesh.scene import Box, Ground, Scene
+
+    check_positive("cube_mass", cube_mass, allow_zero=True)
+    check_positive("cube_edge", cube_edge)
+    opts = make_options("mujoco", parse_assignments("--mujoco-option", mujoco_option or []))
+    objects = (Box(edge=cube_edge, mass=cube_mass, name="cube"),) if cube_mass > 0 else ()
+    floor = Ground(height=ground) if ground is not None else None
+    scene = Scene(top, Material().replace(**material), objects, ground=floor)
+    io.atomic_write_text(out, mjcf.scene_xml(scene, opts.solver_settings()))
+    built = len(mjcf.built_links(scene))
+    emit({"out": str(out), "nodes": top.n_nodes, "links": built}, as_json)
 
 
 def register(app: typer.Typer) -> None:

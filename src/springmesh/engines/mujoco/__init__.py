@@ -29,6 +29,11 @@ class Options(EngineOptions):
     - ``integrator``: "implicitfast" (default) treats every damper (tendon, joint) implicitly;
       the material's dampers (c / m = 100 /s per link at the paper's values) make "Euler"
       unstable at dt = 0.01 (measured: the paper's workload blows up in 0.1 s).
+    - ``substeps``: MuJoCo steps per scene step (its timestep is dt / substeps). MuJoCo's
+      springs are explicit: on 20 m meshes under a cube, at the paper's dt 20 cells blew up
+      under 1 kg and 10 cells lost 10 kg; at dt / 2 nodes at the cube's edge still flew off
+      at 100 m/s under 10 kg (20 cells); at dt / 4 every case of 5-20 cells, 1 and 10 kg,
+      rests within 0.02 % of the oracle (docs/mujoco.md).
     - ``solver``, ``iterations``, ``tolerance``: the contact solver (Newton: 1.3x CG, 1.8x
       PGS on the paper's workload, and PGS lost the cube there).
     - ``cone``: friction cone; ``noslip_iterations``: MuJoCo's post-pass against creep.
@@ -37,6 +42,7 @@ class Options(EngineOptions):
     """
 
     integrator: str = "implicitfast"
+    substeps: int = 4
     solver: str = "Newton"
     iterations: int = 100
     tolerance: float = 1e-8
@@ -47,6 +53,7 @@ class Options(EngineOptions):
 
     def __post_init__(self) -> None:
         check_choice("integrator", self.integrator, INTEGRATORS)
+        check_int("substeps", self.substeps, 1)
         check_choice("solver", self.solver, SOLVERS)
         check_int("iterations", self.iterations, 1)
         check_positive("tolerance", self.tolerance, allow_zero=True)
@@ -68,8 +75,9 @@ def version() -> str:
 def settings(options: Options) -> str:
     """What the options mean, in words (for reports)."""
     return (
-        f"{options.integrator} integrator, {options.solver} solver ({options.iterations} "
-        f"iterations), {options.cone} cone, contact time constant {options.contact_timeconst:g} s"
+        f"{options.integrator} integrator, {options.substeps} substeps, {options.solver} "
+        f"solver ({options.iterations} iterations), {options.cone} cone, "
+        f"contact time constant {options.contact_timeconst:g} s"
     )
 
 

@@ -49,6 +49,7 @@ class Solver:
     """MuJoCo's <option> settings the engine chose (see the engine's Options)."""
 
     integrator: str = "implicitfast"
+    substeps: int = 1  # MuJoCo steps per scene step: its timestep is dt / substeps
     solver: str = "Newton"
     iterations: int = 100
     tolerance: float = 1e-8
@@ -102,10 +103,10 @@ def scene_xml(
     model_name: str = "springmesh",
     with_objects: bool = True,
     with_ground: bool = True,
-    extra_objects: tuple[tuple[RigidObject, np.ndarray], ...] = (),
+    with_option: bool = True,
 ) -> str:
-    """The scene as a standalone MJCF model (text). ``extra_objects``: (object, position)
-    pairs added after the scene's own (the engine's run-time drops)."""
+    """The scene as a standalone MJCF model (text); without <option> (``with_option``) it
+    takes its host model's when attached."""
     s = solver or Solver()
     top, mat = scene.topology, scene.material
     fixed = scene.fixed
@@ -129,13 +130,16 @@ def scene_xml(
         for j in built:
             anchors.setdefault(int(b_of[j]), []).append(int(j))
 
+    option = (
+        f'<option timestep="{_f(dt / s.substeps)}" gravity="0 0 {_f(-scene.gravity)}" '
+        f'integrator="{s.integrator}" solver="{s.solver}" iterations="{s.iterations}" '
+        f'tolerance="{_f(s.tolerance)}" cone="{s.cone}" '
+        f'noslip_iterations="{s.noslip_iterations}"/>'
+    )
     out = [
         f"<mujoco model={quoteattr(model_name)}>",
         '<compiler angle="radian" autolimits="true" fusestatic="false"/>',
-        f'<option timestep="{_f(dt)}" gravity="0 0 {_f(-scene.gravity)}" '
-        f'integrator="{s.integrator}" solver="{s.solver}" iterations="{s.iterations}" '
-        f'tolerance="{_f(s.tolerance)}" cone="{s.cone}" '
-        f'noslip_iterations="{s.noslip_iterations}"/>',
+        *([option] if with_option else []),
         "<default>",
         f'<default class="node"><geom type="sphere" size="{_f(radius)}" mass="{_f(m)}" '
         f'friction="{_f(mat.friction)} 0 0" condim="3" solref="{solref}" {NODE_CONTACT}/>'
@@ -171,7 +175,7 @@ def scene_xml(
         body.append("</body>")
         out.append("".join(body))
     objects = [(o, scene.object_position(i)) for i, o in enumerate(scene.objects)]
-    for kk, (o, p) in enumerate([*(objects if with_objects else []), *extra_objects]):
+    for kk, (o, p) in enumerate(objects if with_objects else []):
         out.append(_object_xml(kk, o, p, solref))
     out.append("</worldbody>")
 
@@ -224,3 +228,26 @@ def scene_xml(
         out.append("</tendon>")
     out.append("</mujoco>")
     return "\n".join(out) + "\n"
+
+
+def attach(
+    spec,
+    scene: Scene,
+    position=(0.0, 0.0, 0.0),
+    quaternion=(1.0, 0.0, 0.0, 0.0),
+    prefix: str = "material/",
+    solver: Solver | None = None,
+):
+    """Put the material of ``scene`` into an existing model: ``spec`` (a ``mujoco.MjSpec``,
+    e.g. ``MjSpec.from_file("robot.xml")``) gets its nodes, links and objects at ``position``
+    and ``quaternion`` (w, x, y, z) in the world, every name prefixed (``material/node_120``).
+    The scene's ground is left out (the model has its own floor); the model's <option> is
+    kept, so its timestep should be the scene's (see docs/mujoco.md). Returns ``spec``."""
+    import mujoco
+
+    child = mujoco.MjSpec.from_string(
+        scene_xml(scene, solver, with_ground=False, with_option=False)
+    )
+    frame = spec.worldbody.add_frame(pos=list(position), quat=list(quaternion))
+    spec.attach(child, frame=frame, prefix=prefix)
+    return spec

@@ -34,6 +34,7 @@ from springmesh.engines.protocol import (
     drop_position,
 )
 from springmesh.errors import check_index
+from springmesh.rotations import slerp
 from springmesh.scene import RigidObject, Scene
 
 PIN_ARMATURE = 1e9  # times the node's mass (inertia): a pinned node does not yield in a step
@@ -175,22 +176,26 @@ class MujocoSimulation:
     def step(self, n: int = 1) -> None:
         m, d = self.model, self.data
         mat = self.scene.material
+        sub = self.options.substeps
         per_step = bool(self._pin_at or self._pads) or mat.strain_dependent or mat.tears
         if not per_step and not self._blown:
             before = d.warning[_BADQACC].number
-            mujoco.mj_step(m, d, nstep=int(n))
+            mujoco.mj_step(m, d, nstep=int(n) * sub)
             self._steps += int(n)
             self._blown |= d.warning[_BADQACC].number > before
             return
         for _ in range(int(n)):
             if mat.strain_dependent:
                 self._set_coefficients(links.link_strain(*self._law_args()))
-            self._pin_velocities()
-            before = d.warning[_BADQACC].number
-            mujoco.mj_step(m, d)
+            start = self._kinematic_start()
+            for k in range(sub):
+                self._drive_kinematics(start, (k + 1) / sub)
+                before = d.warning[_BADQACC].number
+                mujoco.mj_step(m, d)
+                self._blown |= d.warning[_BADQACC].number > before
+                self._drive_kinematics(start, (k + 1) / sub, hold=True)
+            self._drag.clear()
             self._steps += 1
-            self._blown |= d.warning[_BADQACC].number > before
-            self._hold_pins()
             if mat.tears:
                 self._tear()
 
@@ -207,35 +212,41 @@ class MujocoSimulation:
         # Hinges x, y, z in one body compose in the body's turning frame: intrinsic XYZ.
         return Rotation.from_euler("XYZ", angles).as_quat(scalar_first=True)
 
-    def _pin_velocities(self) -> None:
-        """Velocities of the pinned nodes and kinematic boxes over the coming step: what
-        takes them to their targets (zero for one held still), so contacts and dampers see
-        them move."""
-        qpos, qvel = self.data.qpos, self.data.qvel
-        dt = self.scene.dt
-        for i, target in enumerate(self._pads):
-            q, v = self._q_pad[i], self._v_pad[i]
-            qvel[v : v + 3] = (target[:3] - qpos[q : q + 3]) / dt
-            now = Rotation.from_quat(qpos[q + 3 : q + 7], scalar_first=True)
-            turn = now.inv() * Rotation.from_quat(target[3:], scalar_first=True)
-            qvel[v + 3 : v + 6] = turn.as_rotvec() / dt  # a free joint's: in the body frame
-        for i, at in self._pin_at.items():
-            v = np.zeros(self._v_node.shape[1])
-            if i in self._drag:
-                v[:3] = (self._drag[i] - self._node_origin[i] - at[:3]) / self.scene.dt
-            qvel[self._v_node[i]] = v
+    def _kinematic_start(self) -> list[np.ndarray]:
+        """Where each kinematic box is at the start of a step (its pose, 7)."""
+        q = self.data.qpos
+        return [q[a : a + 7].copy() for a in self._q_pad]
 
-    def _hold_pins(self) -> None:
+    def _drive_kinematics(self, start: list[np.ndarray], frac: float, hold: bool = False) -> None:
+        """The pinned nodes and kinematic boxes, ``frac`` of the way through a step: before a
+        substep (``hold`` False) the velocities that take them to where they must be after it
+        (zero for one held still), so contacts and dampers see them move; after it (``hold``)
+        put exactly there, at rest."""
         qpos, qvel = self.data.qpos, self.data.qvel
+        h = self.model.opt.timestep
         for i, target in enumerate(self._pads):
             q, v = self._q_pad[i], self._v_pad[i]
-            qpos[q : q + 7] = target
-            qvel[v : v + 6] = 0.0
-        for i, at in self._pin_at.items():
+            at = start[i][:3] + frac * (target[:3] - start[i][:3])
+            turn = slerp(start[i][3:], target[3:], frac)
+            if hold:
+                qpos[q : q + 3], qpos[q + 3 : q + 7], qvel[v : v + 6] = at, turn, 0.0
+                continue
+            qvel[v : v + 3] = (at - qpos[q : q + 3]) / h
+            now = Rotation.from_quat(qpos[q + 3 : q + 7], scalar_first=True)
+            rel = now.inv() * Rotation.from_quat(turn, scalar_first=True)
+            qvel[v + 3 : v + 6] = rel.as_rotvec() / h  # a free joint's: in the body frame
+        for i, pin in self._pin_at.items():
+            want = pin.copy()
             if i in self._drag:
-                at[:3] = self._drag.pop(i) - self._node_origin[i]
-            qpos[self._q_node[i]] = at
-            qvel[self._v_node[i]] = 0.0
+                want[:3] += frac * (self._drag[i] - self._node_origin[i] - pin[:3])
+            q, v = self._q_node[i], self._v_node[i]
+            if hold:
+                qpos[q], qvel[v] = want, 0.0
+                if frac == 1.0:
+                    pin[:] = want
+            else:
+                qvel[v] = 0.0
+                qvel[v[:3]] = (want[:3] - qpos[q[:3]]) / h
 
     def _tear(self) -> None:
         now = links.torn(*self._law_args()) & ~self._broken
