@@ -408,6 +408,8 @@ class MujocoSimulation:
             friction=[friction, 0, 0], condim=3, contype=3, conaffinity=3,
             solref=[s.contact_timeconst, s.contact_dampratio],
         )  # fmt: skip
+        # As a PhysX kinematic body, a pad does not meet the static world (the ground).
+        self.spec.add_exclude(bodyname1="world", bodyname2=f"pad_{i}")
         self._pads.append(np.concatenate([at, q]))
         self._recompile()
         return i

@@ -1,0 +1,144 @@
+"""The mujoco engine beyond the contract: the oracle on small meshes, the tolerance dead band,
+the MJCF it writes (round trip, names, attach), and what it says when it cannot be trusted."""
+
+import numpy as np
+import pytest
+
+import springmesh as sm
+from springmesh import engines, oracle
+from springmesh.cli import main
+from springmesh.errors import SimulationError, UnsupportedSceneError
+from springmesh.experiment import run_scene
+from springmesh.rest import RestCriterion, run_until_rest
+from springmesh.scene import Box, Ground, Scene
+from tests.helpers import vertical_chain
+
+mujoco = pytest.importorskip("mujoco")
+from springmesh.engines.mujoco import mjcf  # noqa: E402
+
+
+@pytest.mark.parametrize("cells, mass", [(5, 1.0), (5, 10.0), (10, 1.0), (10, 10.0)])
+def test_axial_spring_bed_rests_on_the_oracle(cells, mass):
+    # The issue's case: 20 m meshes of 5-20 cells under a 4 m cube (20 cells: docs/mujoco.md).
+    scene = Scene(
+        sm.grid((cells, cells), size=(20, 20)),
+        sm.Material(spring_model="axial", freeze_rotation=True),
+        (Box(edge=4, mass=mass),),
+    )
+    result, _ = run_scene(scene, "mujoco", None, RestCriterion())
+    assert result.settled, result.reason
+    assert result.d_mean == pytest.approx(oracle.solve(scene).d_mean, rel=0.02)
+    assert result.contact_force == pytest.approx(mass * 9.81, rel=0.02)
+
+
+@pytest.mark.parametrize("stretch, force", [(0.02, False), (0.04, True)])
+def test_a_link_stretched_less_than_the_tolerance_carries_no_force(stretch, force):
+    # Unity's Spring Joint, tolerance 0.025 m: a node pulled by less than k * tolerance
+    # moves freely by up to the tolerance; a larger pull meets k (d - tolerance).
+    mat = sm.Material(
+        k=50.0, c=2.0, node_mass=0.1, tolerance=0.025, collider_radius=0.2,
+        freeze_rotation=True,
+    )  # fmt: skip
+    sim = engines.build(Scene(vertical_chain(2), mat, gravity=0.0), "mujoco")
+    pull = 50.0 * stretch
+    sim.set_node_forces(np.array([[0, 0, 0], [0, 0, -pull]]))
+    if not force:  # less than the tolerance: the pull meets no spring and keeps accelerating
+        sim.step(10)  # 0.1 s: 1/2 a t^2 = 0.05 m at a = 10 m/s^2, past the band's 0.025 m
+        z = sim.state().node_positions[1, 2]
+        assert z < -1.0 - 0.025 + 1e-3  # it crossed the band before any spring acted
+        return
+    run_until_rest(sim, RestCriterion(max_time=30))
+    z = sim.state().node_positions[1, 2]
+    assert z == pytest.approx(-1.0 - 0.025 - pull / 50.0, abs=1e-4)
+
+
+def _scene(joint="spring", model="unity", cells=(3, 2), **extra):
+    top = sm.grid(cells, size=(3.0, 2.0))
+    mat = sm.Material(joint=joint, spring_model=model, k=12.0, c=1.5, **extra)
+    return Scene(top, mat, (Box(edge=0.5, mass=2.0),), ground=Ground(height=-2.0))
+
+
+@pytest.mark.parametrize(
+    "joint, model", [("spring", "axial"), ("spring", "unity"), ("configurable", "unity")]
+)
+def test_mjcf_round_trip_keeps_counts_names_and_coefficients(tmp_path, joint, model):
+    scene = _scene(joint, model)
+    top = scene.topology
+    out = tmp_path / "material.xml"
+    args = ["export", "grid", "--cells", "3", "2", "--size", "3", "2", "--joint", joint]
+    args += ["--spring-model", model, "--k", "12", "--c", "1.5", "--cube-mass", "2"]
+    args += ["--cube-edge", "0.5", "--ground", "-2", "--out", str(out)]
+    assert main(args) == 0
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.nbody == 1 + top.n_nodes + 1  # world, nodes, the cube
+    assert m.ngeom == top.n_nodes + 2  # node spheres, the cube, the ground
+    built = mjcf.built_links(scene)
+    k, c = scene.material.link_coefficients(top)
+    for j in (built[0], built[-1]):  # links are named by their topology index
+        t = m.tendon(f"link_{j}")
+        assert m.tendon_stiffness[t.id] == pytest.approx(k[j])
+        assert m.tendon_damping[t.id] == pytest.approx(c[j])
+    assert m.body(f"node_{top.n_nodes - 1}").id == top.n_nodes
+    rotating = joint == "configurable"
+    per_link = 1 if not rotating else 1 + 1 + 3  # drive, limit, three angular drives
+    assert m.ntendon == per_link * len(built)
+    free = int((~scene.fixed).sum())
+    assert m.nv == free * (6 if rotating else 3) + 6
+    if model == "unity" and joint == "spring":
+        lo, hi = sm.links.spring_range(scene.material)
+        np.testing.assert_allclose(m.tendon_lengthspring[0], [lo, hi])
+    # The file is the engine's model: the same numbers of everything.
+    sim = engines.build(scene, "mujoco")
+    assert (sim.model.nbody, sim.model.ntendon) == (m.nbody, m.ntendon)
+
+
+def test_the_material_attaches_into_an_existing_model_at_a_pose():
+    host = mujoco.MjSpec.from_string(
+        '<mujoco><option timestep="0.0025"/><worldbody>'
+        '<geom name="floor" type="plane" size="5 5 0.1"/>'
+        '<body name="arm" pos="2 0 1"><freejoint/><geom type="box" size="0.1 0.1 0.1"/></body>'
+        "</worldbody></mujoco>"
+    )
+    scene = _scene("spring", "axial")
+    mjcf.attach(host, scene, position=(0.0, 0.0, 1.0), prefix="cloth/")
+    m = host.compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    top = scene.topology
+    i = int(np.flatnonzero(scene.fixed)[0])
+    np.testing.assert_allclose(d.xpos[m.body(f"cloth/node_{i}").id], top.positions[i] + [0, 0, 1])
+    assert m.body("arm").id > 0 and m.tendon(f"cloth/link_{mjcf.built_links(scene)[0]}")
+    mujoco.mj_step(m, d, 100)
+    assert np.isfinite(d.qpos).all()
+
+
+def test_a_blow_up_is_caught_though_mujoco_resets_itself():
+    top = sm.grid((4, 4))
+    sim = engines.build(Scene(top, sm.Material(spring_model="axial")), "mujoco")
+    f = np.zeros((top.n_nodes, 3))
+    f[6] = [0, 0, 1e30]
+    sim.set_node_forces(f)
+    sim.step(2)
+    assert np.isnan(sim.state().node_positions).all()
+    with pytest.raises(SimulationError, match="blew up"):
+        run_until_rest(sim, RestCriterion(max_time=1))
+
+
+def test_stiff_links_are_flagged_and_bounciness_refused():
+    scene = Scene(sm.grid((2, 2)), sm.Material(k=1e5))
+    sim = engines.build(scene, "mujoco")
+    assert sim.diagnostics.warnings and "explicitly" in sim.diagnostics.warnings[0]
+    with pytest.raises(UnsupportedSceneError, match="bounciness"):
+        engines.build(Scene(sm.grid((2, 2)), sm.Material(bounciness=0.5)), "mujoco")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: pinched between the pads the corner node is squeezed out (docs/mujoco.md)",
+)
+def test_grasp_lifts_the_corner():
+    from springmesh.gripper import preset
+    from springmesh.gripper.script import start_grasp
+
+    result = start_grasp(preset("robotiq-2f85"), 0.1, engine="mujoco").run()
+    assert result.lift_achieved >= 0.9 * result.lift_commanded, result
