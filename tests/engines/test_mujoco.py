@@ -142,3 +142,4 @@ def test_grasp_lifts_the_corner():
 
     result = start_grasp(preset("robotiq-2f85"), 0.1, engine="mujoco").run()
     assert result.lift_achieved >= 0.9 * result.lift_commanded, result
+    assert result.slip < 0.01, result  # lifted by the pads, not thrown up
