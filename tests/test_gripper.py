@@ -192,5 +192,5 @@ def test_grasp_command_rejects_bad_input(capsys):
     assert main(["grasp", "--profile", "fast"]) == 2
     err = capsys.readouterr().err
     assert "profile" in err and "accurate" in err
-    assert main(["grasp", "--engine", "mujoco"]) == 2
+    assert main(["grasp", "--engine", "no-such-engine"]) == 2
     assert "engine" in capsys.readouterr().err
