@@ -143,3 +143,32 @@ def test_grasp_lifts_the_corner():
     result = start_grasp(preset("robotiq-2f85"), 0.1, engine="mujoco").run()
     assert result.lift_achieved >= 0.9 * result.lift_commanded, result
     assert result.slip < 0.01, result  # lifted by the pads, not thrown up
+
+
+@pytest.mark.parametrize("theta", [(0.0, 0.0, 0.0), (0.02, -0.01, 0.03), (0.0, 0.05, 0.0)])
+def test_configurable_joint_tendons_store_the_drives_energy(theta):
+    # The linear drive's zero-length tendon and the three hinge-angle tendons: the law's
+    # 1/2 k |e|^2 + 1/2 k_s |theta|^2 (links.py), the angular part to second order.
+    from scipy.spatial.transform import Rotation
+
+    mat = sm.Material(joint="configurable", k=40.0, c=1.0, collider_radius=0.3)
+    scene = Scene(vertical_chain(2), mat, gravity=0.0)
+    sim = engines.build(scene, "mujoco")
+    m, d = sim.model, sim.data
+    turn = Rotation.from_rotvec(theta)
+    e = np.array([0.01, -0.02, 0.015])
+    q = sim._q_node[1]  # node 1 (the parent of the one link) moved by e and turned by theta
+    d.qpos[q[:3]] = e
+    d.qpos[q[3:]] = turn.as_euler("XZY")
+    mujoco.mj_forward(m, d)
+    drives = [m.tendon(name).id for name in ("link_0", "link_0_rx", "link_0_ry", "link_0_rz")]
+    energy = 0.5 * np.sum(m.tendon_stiffness[drives] * d.ten_length[drives] ** 2)
+    top = scene.topology
+    pos = top.positions.copy()
+    pos[1] += e
+    quats = np.array([[1.0, 0, 0, 0], turn.as_quat(scalar_first=True)])
+    np.testing.assert_allclose(sim._node_quats(), quats, atol=1e-12)
+    want = sm.links.configurable_terms(top, mat, pos, quats, hessian=False).energy.sum()
+    ks, _ = mat.angular_coefficients(top)
+    want += 0.5 * ks * np.dot(theta, theta)
+    assert energy == pytest.approx(want, rel=2e-3, abs=1e-12)

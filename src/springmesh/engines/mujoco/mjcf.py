@@ -7,19 +7,20 @@ The realization (see docs/mujoco.md):
 
 - node i: body ``node_i`` with a sphere geom (mass m, so MuJoCo's inertia 2/5 m r^2 is
   PhysX's) and a site ``node_i`` at its centre. Free nodes translate on three slide joints
-  (linear drag as their damping, m * drag); a Configurable Joint node that rotates adds a
-  ball joint (angular drag, I * drag). Fixed nodes are static bodies (no joint). Gravity is
-  cancelled per body (``gravcomp="1"``) where the material's nodes feel none.
+  (linear drag as their damping, m * drag); a Configurable Joint node that rotates adds
+  three hinges ``node_i_rx``, ``_rz``, ``_ry`` (angular drag, I * drag). Fixed nodes are
+  static bodies (no joint). Gravity is cancelled per body (``gravcomp="1"``) where the
+  material's nodes feel none.
 - link j (nodes a, b), Spring Joint: a spatial tendon ``link_j`` with the link's k and c.
   axial: between the two centres, ``springlength`` the rest length. unity: from a's centre to
   a site ``link_j`` on b where a's centre started (the auto-configured anchors, coincident
   at the start), ``springlength="lo hi"`` Unity's [min - tolerance, max + tolerance]: a
   tendon spring with a dead band is exactly the range spring of ``springmesh.links``.
-- link j, Configurable Joint: a site ``link_j`` on b where a's centre started and six
-  position actuators ``link_j_x`` … ``link_j_rz`` from a's centre site to it (site
-  transmission with refsite): their lengths are the anchor error e in b's frame and the
-  relative rotation vector, so bias -k e - c de/dt and -k_s theta - c_s dtheta/dt are the
-  linear and angular drives of ``springmesh.links`` (the soft linear limit is not realised).
+- link j, Configurable Joint: the linear drive is a zero-length spatial tendon ``link_j``
+  from a's centre to a site ``link_j`` on b where a's centre started (1/2 k |e|^2 on the
+  anchor error e, the site turning with b); the soft limit a second one, ``link_j_limit``,
+  with a dead band [0, L]; the angular drive three fixed tendons ``link_j_rx`` … on the
+  difference of the two nodes' hinge angles (the rotation vector to first order).
 - Links between two fixed nodes are left out (they can never act), as in PhysX.
 - Mesh colliders never meet each other: node geoms have contype 1 / conaffinity 2, every
   other geom 3 / 3 (MuJoCo collides a pair iff ct1 & ca2 or ct2 & ca1).
@@ -41,7 +42,7 @@ from springmesh.scene import Box, RigidObject, Scene, Sphere
 NODE_CONTACT = 'contype="1" conaffinity="2"'
 OTHER_CONTACT = 'contype="3" conaffinity="3"'
 # Actuator suffixes of a Configurable Joint and their gear (translation then rotation).
-CJ_AXES = ("x", "y", "z", "rx", "ry", "rz")
+HINGES = (("x", "1 0 0"), ("z", "0 0 1"), ("y", "0 1 0"))  # a rotating node's, in order
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,7 +83,7 @@ def built_links(scene: Scene) -> np.ndarray:
     return np.flatnonzero(~(scene.fixed[a] & scene.fixed[b]))
 
 
-def _object_xml(k: int, o: RigidObject, position: np.ndarray, solref: str) -> str:
+def object_xml(k: int, o: RigidObject, position: np.ndarray, solref: str) -> str:
     if isinstance(o, Box):
         shape = f'type="box" size="{_v(o.half_size)}"'
     else:
@@ -163,7 +164,10 @@ def scene_xml(
         if not fixed[i]:
             body.append('<joint axis="1 0 0"/><joint axis="0 1 0"/><joint axis="0 0 1"/>')
             if turn:
-                for axis, v in zip("xyz", ("1 0 0", "0 1 0", "0 0 1"), strict=True):
+                # Order x, z, y: the hinges lock where the middle one reaches 90 deg; with z
+                # in the middle that is a 90 deg twist in the sheet's plane, while bending
+                # about any horizontal axis by up to 90 deg keeps it below 30 deg.
+                for axis, v in HINGES:
                     body.append(f'<joint name="node_{i}_r{axis}" {hinge} axis="{v}"/>')
         if with_collider[i]:
             body.append("<geom/>")
@@ -176,7 +180,7 @@ def scene_xml(
         out.append("".join(body))
     objects = [(o, scene.object_position(i)) for i, o in enumerate(scene.objects)]
     for kk, (o, p) in enumerate(objects if with_objects else []):
-        out.append(_object_xml(kk, o, p, solref))
+        out.append(object_xml(kk, o, p, solref))
     out.append("</worldbody>")
 
     if mat.joint == "spring":
@@ -215,7 +219,7 @@ def scene_xml(
             )
         if turn:  # the angular drive: per axis, the difference of the two nodes' angles
             for j in built:
-                for axis in "xyz":
+                for axis, _ in HINGES:
                     ends = [
                         f'<joint joint="node_{n}_r{axis}" coef="{sign}"/>'
                         for n, sign in ((a_of[j], 1), (b_of[j], -1))

@@ -38,6 +38,11 @@ from springmesh.rotations import slerp
 from springmesh.scene import RigidObject, Scene
 
 PIN_ARMATURE = 1e9  # times the node's mass (inertia): a pinned node does not yield in a step
+# h*sqrt(k_max/m) above which MuJoCo's explicit springs are flagged: a node joins up to eight
+# links, so its own frequency is up to about 3x one link's, and semi-implicit Euler needs
+# h*omega < 2.
+STIFFNESS_LIMIT = 0.5
+GIMBAL_WARNING = np.radians(60.0)  # a rotating node's middle (z) hinge angle worth a warning
 _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
@@ -52,7 +57,7 @@ def _quiet() -> None:
 class MujocoDiagnostics:
     """What the MuJoCo realization can say about how far to trust its answer."""
 
-    stiffness: float  # dt*sqrt(k_max/m) of the stiffest link
+    stiffness: float  # h*sqrt(k_max/m) of the stiffest link at MuJoCo's step h
     warnings: tuple[str, ...]
 
     def to_dict(self) -> dict:
@@ -209,8 +214,8 @@ class MujocoSimulation:
             return None
         angles = np.zeros((self.scene.topology.n_nodes, 3))
         angles[self._free] = self.data.qpos[self._q_node[self._free, 3:]]
-        # Hinges x, y, z in one body compose in the body's turning frame: intrinsic XYZ.
-        return Rotation.from_euler("XYZ", angles).as_quat(scalar_first=True)
+        # The hinges compose in the body's turning frame: intrinsic x, z, y.
+        return Rotation.from_euler("XZY", angles).as_quat(scalar_first=True)
 
     def _kinematic_start(self) -> list[np.ndarray]:
         """Where each kinematic box is at the start of a step (its pose, 7)."""
@@ -281,15 +286,10 @@ class MujocoSimulation:
             object_velocities=v,
         )
 
-    def _contacts(self):
-        """Each contact of the last step: (body 1, body 2, world force on body 2 [N])."""
-        m, d = self.model, self.data
-        n = d.ncon
-        if n == 0:
-            return np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3))
-        geom = d.contact.geom[:n]
-        b1, b2 = m.geom_bodyid[geom[:, 0]], m.geom_bodyid[geom[:, 1]]
-        return b1, b2, geom
+    def _contact_bodies(self) -> tuple[np.ndarray, np.ndarray]:
+        """The two bodies of each contact of the last step."""
+        geom = self.data.contact.geom[: self.data.ncon].reshape(-1, 2)
+        return self.model.geom_bodyid[geom[:, 0]], self.model.geom_bodyid[geom[:, 1]]
 
     def _contact_force(self, i: int) -> np.ndarray:
         """World force that contact i's first geom exerts on its second [N]."""
@@ -301,7 +301,7 @@ class MujocoSimulation:
     def _net_forces(self, owner: np.ndarray, count: int, touched: list[set[int]] | None = None):
         """(count, 3) net contact force on each owner (indexed per body by ``owner``)."""
         out = np.zeros((count, 3))
-        b1, b2, _ = self._contacts()
+        b1, b2 = self._contact_bodies()
         if count == 0 or len(b1) == 0:
             return out
         hits = np.flatnonzero((owner[b1] >= 0) | (owner[b2] >= 0))
@@ -328,19 +328,30 @@ class MujocoSimulation:
     def node_forces(self) -> np.ndarray:
         return self._forces.copy()
 
-    @functools.cached_property
+    @property
     def diagnostics(self) -> MujocoDiagnostics:
-        """Whether the links are stiffer than MuJoCo's explicit springs deliver at this step."""
+        """How far to trust the answer: the stiffest link against MuJoCo's explicit springs
+        at its step, and rotating nodes near their hinges' lock (checked when asked)."""
         from springmesh.rest import stiffest_link
 
-        _, stiffness = stiffest_link(self.scene)
-        warnings = ()
-        if stiffness > 1.0:
-            warnings = (
-                f"MuJoCo integrates springs explicitly (dt*sqrt(k_max/m) = {stiffness:.3g} > 1): "
-                "the answer may be unstable or inaccurate; the msd engine solves them",
+        k_max, _ = stiffest_link(self.scene)
+        h = self.model.opt.timestep
+        stiffness = h * float(np.sqrt(k_max / self.scene.material.node_mass))
+        warnings = []
+        if stiffness > STIFFNESS_LIMIT:
+            warnings.append(
+                f"MuJoCo integrates springs explicitly and h*sqrt(k_max/m) = {stiffness:.3g} > "
+                f"{STIFFNESS_LIMIT:g} at its step h = {h:g} s: the answer may be unstable or "
+                "inaccurate; raise the substeps option, or use the msd engine"
             )
-        return MujocoDiagnostics(stiffness, warnings)
+        if self._rotating and self._free.any():
+            middle = np.abs(self.data.qpos[self._q_node[self._free, 4]]).max()
+            if middle > GIMBAL_WARNING:
+                warnings.append(
+                    f"a node has turned {np.degrees(middle):.0f} deg about its middle hinge: "
+                    "near 90 deg its hinges lock and its angular drive is no longer the law's"
+                )
+        return MujocoDiagnostics(stiffness, tuple(warnings))
 
     # -- capabilities ---------------------------------------------------------------------------
     def _recompile(self) -> None:
@@ -356,7 +367,7 @@ class MujocoSimulation:
         at = drop_position(self, obj, position)
         k = len(self.objects)
         s = self.options.solver_settings()
-        xml = mjcf._object_xml(k, obj, at, f"{s.contact_timeconst!r} {s.contact_dampratio!r}")
+        xml = mjcf.object_xml(k, obj, at, f"{s.contact_timeconst!r} {s.contact_dampratio!r}")
         part = mujoco.MjSpec.from_string(f"<mujoco><worldbody>{xml}</worldbody></mujoco>")
         frame = self.spec.worldbody.add_frame()
         frame.attach_body(part.body(f"object_{k}"), "", "")
