@@ -272,3 +272,27 @@ def test_the_report_sets_other_engines_side_by_side():
     lost = row("physx", 0.0, settled=False, reason="the load fell through the mesh at t=2.40 s")
     text = tables.side_by_side([row("msd", 0.30)], [lost])
     assert "| 1 / 0 | 0 / 1 |" in text and "physx: the load fell through" in text
+
+
+def test_an_experiment_that_blows_up_is_reported_and_the_others_go_on(monkeypatch):
+    # An engine that cannot hold a run (a blow-up) leaves its row in the report, named,
+    # instead of ending the whole reproduction with an error.
+    from springmesh import experiment as ex
+    from springmesh.errors import SimulationError
+
+    calls = []
+
+    def blow_up(scene, engine, options, criterion):
+        calls.append(scene.material.colliders)
+        raise SimulationError("the simulation blew up at t=0.150 s")
+
+    monkeypatch.setattr(ex, "run_scene", blow_up)
+    p = experiments.fig3_penetration(cells=2, layers=2)
+    assert calls == ["all", "top"]
+    assert p["all"]["penetration"] is None and "blew up" in p["all"]["reason"]
+    md = tables.fig3_penetration(p)
+    assert "| every layer | – | the simulation blew up" in md
+    f4 = {"cells": 2, "size": 1.0, "k": 1.0, "c": 1.0, "runs": [
+        {"label": "x", "engine": "x", "spring": {"final": float("nan")},
+         "configurable": {"final": 0.25}}]}  # fmt: skip
+    assert "| x | blew up | 0.25 |" in tables.fig4(f4)

@@ -101,6 +101,45 @@ def engines(as_json: JsonOut = False) -> None:
         typer.echo(f"{r['engine']}: {r['summary']} (Python package {r['package']})")
 
 
+def bench(
+    workload: Annotated[
+        str, typer.Option(help="Workload: paper, fig4, grids or scale (docs/benchmarks.md).")
+    ] = "paper",
+    engine: Annotated[
+        list[str] | None, typer.Option(help="An engine to time (repeat; default: every one).")
+    ] = None,
+    steps: Annotated[int, typer.Option(help="Steps timed per case.")] = 100,
+    cells: Annotated[
+        list[int] | None, typer.Option(help="grids, scale: cells per side (repeat).")
+    ] = None,
+    engine_option: Annotated[
+        list[str] | None, typer.Option(help="ENGINE:KEY=VALUE, an engine's option (repeat).")
+    ] = None,
+    all_cores: Annotated[
+        bool, typer.Option(help="Run on every core (default: pinned to one, as compared).")
+    ] = False,
+    as_json: JsonOut = False,
+) -> None:
+    """Time the engines on one workload in the same run: steps/s and the ratio to the first
+    engine (compare ratios within one run: the machine's speed varies between runs)."""
+    from springmesh import bench as b
+    from springmesh.cli.options import parse_assignments
+
+    options: dict[str, dict[str, Any]] = {}
+    for item in engine_option or []:
+        name, sep, assignment = item.partition(":")
+        if not sep:
+            raise ParameterError("--engine-option", item, "must be ENGINE:KEY=VALUE")
+        options.setdefault(name, {}).update(parse_assignments("--engine-option", [assignment]))
+    cpu = None if all_cores else b.one_core()
+    rows = b.run(workload, engine, steps, cells, options)
+    if as_json:
+        emit({"workload": workload, "cpu": cpu, "rows": rows}, True)
+        return
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    emit([{k: r.get(k, "") for k in keys} for r in rows], False, f"bench: {workload}")
+
+
 def register(app: typer.Typer) -> None:
-    for command in (simulate, reproduce, engines):
+    for command in (simulate, reproduce, engines, bench):
         app.command()(command)

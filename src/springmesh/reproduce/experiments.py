@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from springmesh.engines import DEFAULT_ENGINE
+from springmesh.engines import DEFAULT_ENGINE, make_options
+from springmesh.errors import SimulationError
 
 
 def engine_label(engine: str, options: Mapping[str, Any]) -> str:
@@ -74,7 +75,11 @@ def fig3_penetration(
             freeze_bottom_layer=True,
         )
         scene = Scene(top, mat, (Box(edge=1.0, mass=mass),))
-        res, sim = run_scene(scene, engine, options, RestCriterion(max_time=20))
+        try:
+            res, sim = run_scene(scene, engine, options, RestCriterion(max_time=20))
+        except SimulationError as e:  # the report says so; the other runs go on
+            out[colliders] = {"settled": False, "reason": str(e), "penetration": None}
+            continue
         start = scene.object_position(0)[2]
         out[colliders] = {
             "settled": res.settled,
@@ -82,7 +87,7 @@ def fig3_penetration(
             "penetration": float(start - sim.state().object_poses[0, 2]),
             "d_mean": res.d_mean,
         }
-    out.update(engine=engine, options=sim.options.to_dict())
+    out.update(engine=engine, options=make_options(engine, options).to_dict())
     return out
 
 
@@ -111,11 +116,15 @@ def fig3_shear(
         f = np.zeros((top.n_nodes, 3))
         f[top.layer == 0, 0] = force
         sim.set_node_forces(f)
-        run = run_until_rest(sim, RestCriterion(max_time=30))
+        try:
+            run = run_until_rest(sim, RestCriterion(max_time=30))
+        except SimulationError as e:  # the report says so; the other runs go on
+            out[mode] = {"settled": False, "reason": str(e), "shear": None}
+            continue
         top_layer = top.layer == 0
         dx = sim.state().node_positions[top_layer, 0] - top.positions[top_layer, 0]
         out[mode] = {"settled": run.settled, "reason": run.reason, "shear": float(dx.mean())}
-    out.update(engine=engine, options=sim.options.to_dict())
+    out.update(engine=engine, options=make_options(engine, options).to_dict())
     return out
 
 

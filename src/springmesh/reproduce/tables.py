@@ -515,8 +515,8 @@ def fig4(f4: dict[str, Any], plot: str = "fig4_tip_sag.png") -> str:
         "| run | Spring Joint [m] | Configurable Joint [m] |",
         "|---|---|---|",
         *(
-            f"| {run['label']} | {run['spring']['final']:.2f} | "
-            f"{run['configurable']['final']:.2f} |"
+            f"| {run['label']} | {_sag(run['spring']['final'])} | "
+            f"{_sag(run['configurable']['final'])} |"
             for run in f4["runs"]
         ),
         "",
@@ -530,6 +530,14 @@ def fig4(f4: dict[str, Any], plot: str = "fig4_tip_sag.png") -> str:
         ]
     md += [f"![tip sag]({plot})", ""]
     return _lines(*md)
+
+
+def _sag(value: float) -> str:
+    return f"{value:.2f}" if math.isfinite(value) else "blew up"
+
+
+def _value(value: float | None, digits: int) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
 
 
 def _run_label(result: dict[str, Any]) -> str:
@@ -548,8 +556,8 @@ def fig3_penetration(p: dict[str, Any]) -> str:
         "",
         "| colliders | penetration [m] | outcome |",
         "|---|---|---|",
-        f"| every layer | {p['all']['penetration']:.3f} | {p['all']['reason']} |",
-        f"| top layer only | {p['top']['penetration']:.3f} | {p['top']['reason']} |",
+        f"| every layer | {_value(p['all']['penetration'], 3)} | {p['all']['reason']} |",
+        f"| top layer only | {_value(p['top']['penetration'], 3)} | {p['top']['reason']} |",
         "",
     )
 
@@ -565,8 +573,8 @@ def fig3_shear(s: dict[str, Any]) -> str:
         "",
         "| inter-layer links | mean top-layer shear [m] | outcome |",
         "|---|---|---|",
-        f"| vertical only | {s['vertical']['shear']:.4f} | {s['vertical']['reason']} |",
-        f"| vertical + 4 diagonals | {s['vertical+4']['shear']:.4f} | "
+        f"| vertical only | {_value(s['vertical']['shear'], 4)} | {s['vertical']['reason']} |",
+        f"| vertical + 4 diagonals | {_value(s['vertical+4']['shear'], 4)} | "
         f"{s['vertical+4']['reason']} |",
         "",
     )

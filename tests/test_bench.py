@@ -1,0 +1,53 @@
+"""springmesh bench: the engines timed on one workload, in the same run."""
+
+import json
+
+import pytest
+
+from springmesh import bench, engines
+from springmesh.cli import main
+from springmesh.errors import ParameterError
+
+
+def test_every_engine_is_timed_on_every_case_with_its_ratio_to_the_first():
+    names = [e for e in engines.ENGINES if engines.available(e)]
+    rows = bench.run("grids", names, steps=2, cells=[3])
+    assert [(r["case"], r["engine"]) for r in rows] == [
+        (f"3x3 {j}", e) for j in ("spring", "configurable") for e in names
+    ]
+    for r in rows:
+        assert r["steps/s"] > 0 and r["build [s]"] >= 0
+    firsts = rows[:: len(names)]
+    assert all(r["ratio"] == 1.0 for r in firsts)
+    second = rows[1]
+    assert second["ratio"] == pytest.approx(second["steps/s"] / rows[0]["steps/s"])
+
+
+def test_bench_command_prints_standard_json(capsys):
+    args = ["bench", "--workload", "grids", "--cells", "3", "--steps", "2", "--engine", "msd"]
+    assert main([*args, "--engine-option", "msd:tolerance=1e-5", "--all-cores", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["workload"] == "grids" and len(out["rows"]) == 2
+    assert {r["engine"] for r in out["rows"]} == {"msd"}
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--workload", "fast"], "workload"),
+        (["--engine", "havok"], "engine"),
+        (["--steps", "0"], "steps"),
+        (["--engine-option", "tolerance=1"], "ENGINE:KEY=VALUE"),
+        (["--engine", "msd", "--engine-option", "physx:profile=accurate"], "not benchmarked"),
+        (["--engine", "msd", "--engine-option", "msd:nope=1"], "nope"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(capsys, args, needle):
+    assert main(["bench", "--all-cores", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and needle in err
+
+
+def test_no_engine_is_refused():
+    with pytest.raises(ParameterError, match="engines"):
+        bench.run("grids", [], steps=1, cells=[2])
