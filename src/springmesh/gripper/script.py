@@ -19,6 +19,7 @@ from springmesh.errors import ParameterError, UnsupportedSceneError, check_posit
 from springmesh.gripper.kinematics import Gripper
 from springmesh.gripper.scenes import cloth_scene, corner_node
 from springmesh.gripper.spec import GripperSpec
+from springmesh.rest import check_state
 from springmesh.rotations import quat_about, quat_multiply, rotation, slerp
 from springmesh.scene import Scene
 
@@ -208,6 +209,7 @@ class GraspRun:
         for pad, p in zip(self.pads, self.gripper.pad_positions(), strict=True):
             self.sim.set_kinematic_target(pad, p, self.gripper.quaternion)
         self.sim.step(1)
+        check_state(self.sim)  # a blow-up ends the grasp with its cause, not NaN results
         forces, _ = self.sim.kinematic_contact_forces()
         mags = np.linalg.norm(forces[self.pads], axis=1)
         self.last_forces = mags
