@@ -52,6 +52,20 @@ def test_a_link_stretched_less_than_the_tolerance_carries_no_force(stretch, forc
     assert z == pytest.approx(-1.0 - 0.025 - pull / 50.0, abs=1e-4)
 
 
+def test_a_link_inside_its_dead_band_is_not_damped():
+    # Unity's Spring Joint damps only where its spring acts. With c = 100 on a 0.01 kg node
+    # an always-on damper would let it creep at m g / c = 1 mm/s; undamped, it falls through
+    # the 0.025 m band in 0.07 s and rests at the band plus m g / k.
+    mat = sm.Material(
+        k=1000.0, c=100.0, node_mass=0.01, tolerance=0.025, collider_radius=0.2,
+        node_gravity=True, freeze_rotation=True,
+    )  # fmt: skip
+    sim = engines.build(Scene(vertical_chain(2), mat), "mujoco")
+    sim.step(30)
+    z = sim.state().node_positions[1, 2]
+    assert z == pytest.approx(-1.0 - 0.025 - 0.01 * 9.81 / 1000.0, abs=5e-4)
+
+
 def _scene(joint="spring", model="unity", cells=(3, 2), **extra):
     top = sm.grid(cells, size=(3.0, 2.0))
     mat = sm.Material(joint=joint, spring_model=model, k=12.0, c=1.5, **extra)

@@ -86,6 +86,12 @@ class MujocoSimulation:
         self._built = mjcf.built_links(scene)
         self._rotating = mjcf.rotating(scene)
         self._k0, self._c0 = mat.link_coefficients(top)
+        # Unity's Spring Joint: the range [lo, hi] in which neither spring nor damper acts
+        # (a lower bound of 0 never acts).
+        self._band = None
+        if mat.joint == "spring" and mat.spring_model == "unity":
+            lo, hi = links.spring_range(mat)
+            self._band = (lo if lo > 0 else -1.0, hi)
         xml = mjcf.scene_xml(scene, self.options.solver_settings())
         self.spec = mujoco.MjSpec.from_string(xml)
         self.model = self.spec.compile()
@@ -159,7 +165,8 @@ class MujocoSimulation:
             k, c = links.strain_coefficients(k, c, strain[self._built], mat)
         alive = ~self._broken[self._built]
         m.tendon_stiffness[self._ten_link] = k * alive
-        m.tendon_damping[self._ten_link] = c * alive
+        self._damping = c * alive  # the links' dampers where they act (see _dead_band)
+        m.tendon_damping[self._ten_link] = self._damping
         if self._ten_limit is not None:
             m.tendon_stiffness[self._ten_limit] = mat.limit_factor * k * alive
             if self._rotating:
@@ -183,6 +190,7 @@ class MujocoSimulation:
         mat = self.scene.material
         sub = self.options.substeps
         per_step = bool(self._pin_at or self._pads) or mat.strain_dependent or mat.tears
+        per_step |= self._band is not None
         if not per_step and not self._blown:
             before = d.warning[_BADQACC].number
             mujoco.mj_step(m, d, nstep=int(n) * sub)
@@ -195,6 +203,8 @@ class MujocoSimulation:
             start = self._kinematic_start()
             for k in range(sub):
                 self._drive_kinematics(start, (k + 1) / sub)
+                if self._band is not None:
+                    self._dead_band()
                 before = d.warning[_BADQACC].number
                 mujoco.mj_step(m, d)
                 self._blown |= d.warning[_BADQACC].number > before
@@ -203,6 +213,16 @@ class MujocoSimulation:
             self._steps += 1
             if mat.tears:
                 self._tear()
+
+    def _dead_band(self) -> None:
+        """Unity's Spring Joint damps only where its spring acts, outside [lo, hi]; a MuJoCo
+        tendon damps everywhere. Switched per substep from the tendons' lengths (those of the
+        last substep): measured on the Fig. 4 cloth, always-on dampers kept the nodes
+        creeping through the dead band, 0.21 m of the oracle's 0.25 m sag after 20 s."""
+        lo, hi = self._band
+        length = self.data.ten_length[self._ten_link]
+        acts = (length > hi) | (length < lo)
+        self.model.tendon_damping[self._ten_link] = self._damping * acts
 
     def _law_args(self):
         s = self.state()
