@@ -10,7 +10,13 @@ from __future__ import annotations
 import dataclasses
 
 from springmesh.engines.protocol import EngineOptions, distribution_version
-from springmesh.errors import UnsupportedSceneError, check_choice, check_int, check_positive
+from springmesh.errors import (
+    ParameterError,
+    UnsupportedSceneError,
+    check_choice,
+    check_int,
+    check_positive,
+)
 from springmesh.scene import Scene
 
 SUMMARY = "MuJoCo: nodes as bodies on slide (and hinge) joints, links as spatial and fixed tendons"
@@ -38,7 +44,8 @@ class Options(EngineOptions):
       PGS on the paper's workload, and PGS lost the cube there).
     - ``cone``: friction cone; ``noslip_iterations``: MuJoCo's post-pass against creep.
     - ``contact_timeconst`` [s] and ``contact_dampratio``: every contact's solref (MuJoCo's
-      defaults; MuJoCo keeps the time constant >= 2 dt).
+      defaults; MuJoCo keeps the time constant >= 2 of its steps); ``contact_impedance``:
+      solimp's dmax (MuJoCo's 0.95; nearer 1, contacts are harder and friction creeps less).
     """
 
     integrator: str = "implicitfast"
@@ -48,8 +55,11 @@ class Options(EngineOptions):
     tolerance: float = 1e-8
     cone: str = "pyramidal"
     noslip_iterations: int = 0
+    noslip_tolerance: float = 1e-6
+    impratio: float = 1.0
     contact_timeconst: float = 0.02
     contact_dampratio: float = 1.0
+    contact_impedance: float = 0.95
 
     def __post_init__(self) -> None:
         check_choice("integrator", self.integrator, INTEGRATORS)
@@ -59,8 +69,14 @@ class Options(EngineOptions):
         check_positive("tolerance", self.tolerance, allow_zero=True)
         check_choice("cone", self.cone, CONES)
         check_int("noslip_iterations", self.noslip_iterations, 0)
+        check_positive("noslip_tolerance", self.noslip_tolerance, allow_zero=True)
+        check_positive("impratio", self.impratio)
         check_positive("contact_timeconst", self.contact_timeconst)
         check_positive("contact_dampratio", self.contact_dampratio)
+        if not 0 < self.contact_impedance < 1:
+            raise ParameterError(
+                "contact_impedance", self.contact_impedance, "must be in (0, 1) (solimp's dmax)"
+            )
 
     def solver_settings(self):
         from springmesh.engines.mujoco.mjcf import Solver

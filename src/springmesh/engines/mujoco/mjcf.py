@@ -56,8 +56,23 @@ class Solver:
     tolerance: float = 1e-8
     cone: str = "pyramidal"
     noslip_iterations: int = 0
+    noslip_tolerance: float = 1e-6
+    impratio: float = 1.0  # frictional to normal impedance (elliptic cones): > 1 creeps less
     contact_timeconst: float | None = None  # None: 2 dt, the stiffest MuJoCo keeps stable
     contact_dampratio: float = 1.0
+    contact_impedance: float = 0.95  # solimp's dmax (and d0 = min(0.9, dmax)): MuJoCo's 0.95
+
+
+def contact_params(s: Solver, dt: float) -> tuple[list[float], list[float]]:
+    """Every contact's solref and solimp, as MuJoCo reads them."""
+    tc = 2 * dt if s.contact_timeconst is None else s.contact_timeconst
+    d = s.contact_impedance
+    return [tc, s.contact_dampratio], [min(0.9, d), d, 0.001, 0.5, 2.0]
+
+
+def contact_xml(s: Solver, dt: float) -> str:
+    solref, solimp = contact_params(s, dt)
+    return f'solref="{_v(solref)}" solimp="{_v(solimp)}"'
 
 
 def _f(x) -> str:
@@ -83,7 +98,7 @@ def built_links(scene: Scene) -> np.ndarray:
     return np.flatnonzero(~(scene.fixed[a] & scene.fixed[b]))
 
 
-def object_xml(k: int, o: RigidObject, position: np.ndarray, solref: str) -> str:
+def object_xml(k: int, o: RigidObject, position: np.ndarray, contact: str) -> str:
     if isinstance(o, Box):
         shape = f'type="box" size="{_v(o.half_size)}"'
     else:
@@ -93,7 +108,7 @@ def object_xml(k: int, o: RigidObject, position: np.ndarray, solref: str) -> str
         f'<body name="object_{k}" pos="{_v(position)}" quat="{_v(o.quaternion)}">'
         f'<freejoint name="object_{k}"/>'
         f'<geom name="object_{k}" {shape} mass="{_f(o.mass)}" friction="{_f(o.friction)} 0 0" '
-        f'condim="3" solref="{solref}" {OTHER_CONTACT}/></body>'
+        f'condim="3" {contact} {OTHER_CONTACT}/></body>'
     )
 
 
@@ -112,8 +127,7 @@ def scene_xml(
     top, mat = scene.topology, scene.material
     fixed = scene.fixed
     dt = scene.dt
-    tc = 2 * dt if s.contact_timeconst is None else s.contact_timeconst
-    solref = f"{_f(tc)} {_f(s.contact_dampratio)}"
+    contact = contact_xml(s, dt)
     radius = mat.radius(top)
     m = mat.node_mass
     inertia = 0.4 * m * radius * radius
@@ -135,7 +149,8 @@ def scene_xml(
         f'<option timestep="{_f(dt / s.substeps)}" gravity="0 0 {_f(-scene.gravity)}" '
         f'integrator="{s.integrator}" solver="{s.solver}" iterations="{s.iterations}" '
         f'tolerance="{_f(s.tolerance)}" cone="{s.cone}" '
-        f'noslip_iterations="{s.noslip_iterations}"/>'
+        f'noslip_iterations="{s.noslip_iterations}" '
+        f'noslip_tolerance="{_f(s.noslip_tolerance)}" impratio="{_f(s.impratio)}"/>'
     )
     out = [
         f"<mujoco model={quoteattr(model_name)}>",
@@ -143,7 +158,7 @@ def scene_xml(
         *([option] if with_option else []),
         "<default>",
         f'<default class="node"><geom type="sphere" size="{_f(radius)}" mass="{_f(m)}" '
-        f'friction="{_f(mat.friction)} 0 0" condim="3" solref="{solref}" {NODE_CONTACT}/>'
+        f'friction="{_f(mat.friction)} 0 0" condim="3" {contact} {NODE_CONTACT}/>'
         f'<joint type="slide" damping="{_f(m * mat.linear_drag)}"/>'
         '<site size="0.01"/></default>',
         "</default>",
@@ -153,7 +168,7 @@ def scene_xml(
         g = scene.ground
         out.append(
             f'<geom name="ground" type="plane" size="0 0 1" pos="0 0 {_f(g.height)}" '
-            f'friction="{_f(g.friction)} 0 0" condim="3" solref="{solref}" {OTHER_CONTACT}/>'
+            f'friction="{_f(g.friction)} 0 0" condim="3" {contact} {OTHER_CONTACT}/>'
         )
     hinge = f'type="hinge" damping="{_f(inertia * mat.angular_drag)}"'
     for i in range(top.n_nodes):  # the text of every node: a loop over elements MJCF forces
@@ -180,7 +195,7 @@ def scene_xml(
         out.append("".join(body))
     objects = [(o, scene.object_position(i)) for i, o in enumerate(scene.objects)]
     for kk, (o, p) in enumerate(objects if with_objects else []):
-        out.append(object_xml(kk, o, p, solref))
+        out.append(object_xml(kk, o, p, contact))
     out.append("</worldbody>")
 
     if mat.joint == "spring":

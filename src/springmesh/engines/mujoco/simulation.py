@@ -387,7 +387,7 @@ class MujocoSimulation:
         at = drop_position(self, obj, position)
         k = len(self.objects)
         s = self.options.solver_settings()
-        xml = mjcf.object_xml(k, obj, at, f"{s.contact_timeconst!r} {s.contact_dampratio!r}")
+        xml = mjcf.object_xml(k, obj, at, mjcf.contact_xml(s, self.scene.dt))
         part = mujoco.MjSpec.from_string(f"<mujoco><worldbody>{xml}</worldbody></mujoco>")
         frame = self.spec.worldbody.add_frame()
         frame.attach_body(part.body(f"object_{k}"), "", "")
@@ -432,12 +432,13 @@ class MujocoSimulation:
         at, q = check_point("position", position), check_quaternion(quaternion)
         i = len(self._pads)
         s = self.options.solver_settings()
+        solref, solimp = mjcf.contact_params(s, self.scene.dt)
         body = self.spec.worldbody.add_body(name=f"pad_{i}", pos=at, quat=q, gravcomp=1.0)
         body.add_freejoint(name=f"pad_{i}")
         body.add_geom(
             name=f"pad_{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=h, mass=1.0,
             friction=[friction, 0, 0], condim=3, contype=3, conaffinity=3,
-            solref=[s.contact_timeconst, s.contact_dampratio],
+            solref=solref, solimp=solimp,
         )  # fmt: skip
         # As a PhysX kinematic body, a pad does not meet the static world (the ground).
         self.spec.add_exclude(bodyname1="world", bodyname2=f"pad_{i}")
