@@ -20,7 +20,7 @@ def test_every_engine_is_timed_on_every_case_with_its_ratio_to_the_first():
     firsts = rows[:: len(names)]
     assert all(r["ratio"] == 1.0 for r in firsts)
     second = rows[1]
-    assert second["ratio"] == pytest.approx(second["steps/s"] / rows[0]["steps/s"])
+    assert second["ratio"] == pytest.approx(second["steps/s"] / rows[0]["steps/s"], abs=5e-4)
 
 
 def test_bench_command_prints_standard_json(capsys):

@@ -144,7 +144,7 @@ def run(
             else:
                 r = fn(*args, steps, e, opts[e])
                 base = base or r["steps/s"]
-                row = {"case": label, "engine": e, **r, "ratio": r["steps/s"] / base}
+                row = {"case": label, "engine": e, **r, "ratio": round(r["steps/s"] / base, 3)}
             rows.append(row)
             if on_row is not None:
                 on_row(row)

@@ -60,9 +60,11 @@ def check_state(sim: Simulation, explode_speed: float = 1e3) -> float:
     if not (np.isfinite(s.node_positions).all() and math.isfinite(speed)) or (
         speed > explode_speed
     ):
+        said = getattr(getattr(sim, "diagnostics", None), "warnings", ())
         raise SimulationError(
             f"the simulation blew up at t={s.time:.3f} s (max speed {speed:.3g} m/s): "
             + stability_hint(sim.scene)
+            + "".join(f"; the engine warned: {w}" for w in said)
         )
     return speed
 

@@ -186,3 +186,17 @@ def test_configurable_joint_tendons_store_the_drives_energy(theta):
     ks, _ = mat.angular_coefficients(top)
     want += 0.5 * ks * np.dot(theta, theta)
     assert energy == pytest.approx(want, rel=2e-3, abs=1e-12)
+
+
+def test_a_rotating_node_stiff_against_its_anchors_is_flagged():
+    # The grasp's cloth (1 cm colliders on a 5 cm spacing): its parent nodes turn against
+    # anchors five radii away, too stiff for MuJoCo's explicit springs at 4 substeps.
+    from springmesh.gripper.scenes import cloth_scene
+
+    warned = engines.build(cloth_scene(), "mujoco").diagnostics.warnings
+    assert any("anchors" in w for w in warned)
+    scene = Scene(sm.grid((10, 10), size=(4, 4)), sm.Material(joint="configurable"))
+    assert engines.build(scene, "mujoco").diagnostics.warnings == ()
+    frozen = cloth_scene()
+    frozen = Scene(frozen.topology, frozen.material.replace(freeze_rotation=True))
+    assert engines.build(frozen, "mujoco").diagnostics.warnings == ()

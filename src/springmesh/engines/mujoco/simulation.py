@@ -42,6 +42,7 @@ PIN_ARMATURE = 1e9  # times the node's mass (inertia): a pinned node does not yi
 # links, so its own frequency is up to about 3x one link's, and semi-implicit Euler needs
 # h*omega < 2.
 STIFFNESS_LIMIT = 0.5
+TURNING_LIMIT = 1.0  # the same for a rotating node's turn against its anchors
 GIMBAL_WARNING = np.radians(60.0)  # a rotating node's middle (z) hinge angle worth a warning
 _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
@@ -364,6 +365,14 @@ class MujocoSimulation:
                 f"{STIFFNESS_LIMIT:g} at its step h = {h:g} s: the answer may be unstable or "
                 "inaccurate; raise the substeps option, or use the msd engine"
             )
+        turning = self._turning_stiffness(h)
+        if turning > TURNING_LIMIT:
+            warnings.append(
+                f"a rotating node turns against its links' anchors at h*sqrt(K/I) = "
+                f"{turning:.3g} > {TURNING_LIMIT:g} (K: k |anchor|^2 of the links it anchors, "
+                "I: its 2/5 m r^2): MuJoCo's explicit springs may blow up; raise the substeps "
+                "option, or freeze rotation"
+            )
         if self._rotating and self._free.any():
             middle = np.abs(self.data.qpos[self._q_node[self._free, 4]]).max()
             if middle > GIMBAL_WARNING:
@@ -372,6 +381,21 @@ class MujocoSimulation:
                     "near 90 deg its hinges lock and its angular drive is no longer the law's"
                 )
         return MujocoDiagnostics(stiffness, tuple(warnings))
+
+    def _turning_stiffness(self, h: float) -> float:
+        """h*sqrt(K/I) of the stiffest rotating node: a Configurable Joint's anchor sits on its
+        parent node where the child started, so the parent's turn moves it by |anchor| per
+        radian; with a collider radius well under the spacing, K = sum k |anchor|^2 dwarfs
+        the sphere's inertia (the grasp's cloth: 3.9 at h = 0.0025 s, and it blew up)."""
+        if not self._rotating:
+            return 0.0
+        top, mat = self.scene.topology, self.scene.material
+        j = self._built
+        arm = top.positions[top.links[j, 0]] - top.positions[top.links[j, 1]]
+        per_link = self._k0[j] * np.einsum("ij,ij->i", arm, arm)
+        turning = np.bincount(top.links[j, 1], per_link, minlength=top.n_nodes)
+        inertia = 0.4 * mat.node_mass * mat.radius(top) ** 2
+        return h * float(np.sqrt(turning[self._free].max(initial=0.0) / inertia))
 
     # -- capabilities ---------------------------------------------------------------------------
     def _recompile(self) -> None:
