@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 
@@ -24,16 +25,27 @@ class SimulationError(SpringmeshError, RuntimeError):
 
 
 def check_positive(name: str, value: float, *, allow_zero: bool = False) -> float:
-    """Return ``value`` as float if finite and > 0 (or >= 0), else raise ParameterError."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, value, "must be a number") from None
+    """Return ``value`` as float if finite and > 0 (or >= 0), else raise ParameterError.
+    Only real numbers are numbers here: not text ("2"), booleans or complex numbers."""
+    v = check_real(name, value)
     ok = v >= 0 if allow_zero else v > 0
     if not (v == v and abs(v) != float("inf") and ok):  # v == v rejects NaN
         raise ParameterError(
             name, value, "must be a finite number " + (">= 0" if allow_zero else "> 0")
         )
+    return v
+
+
+def check_real(name: str, value: Any) -> float:
+    """``value`` as float if it is a finite real number (not text, a boolean or complex)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ParameterError(name, value, "must be a number")
+    try:
+        v = float(value)
+    except (OverflowError, ValueError):
+        raise ParameterError(name, value, "must be a finite number") from None
+    if not (v == v and abs(v) != float("inf")):
+        raise ParameterError(name, value, "must be a finite number")
     return v
 
 

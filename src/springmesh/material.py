@@ -7,12 +7,12 @@ Defaults follow the paper's experiments (section 4.1) and the original Unity pro
 from __future__ import annotations
 
 import dataclasses
-import math
+import numbers
 from typing import Any
 
 import numpy as np
 
-from springmesh.errors import ParameterError, check_choice, check_positive
+from springmesh.errors import ParameterError, check_choice, check_positive, check_real
 from springmesh.topology import LinkKind, Topology
 
 JOINTS = ("spring", "configurable")
@@ -92,9 +92,7 @@ class Material:
         check_positive("angular_drag", self.angular_drag, allow_zero=True)
         if self.k_interlayer is not None:
             check_positive("k_interlayer", self.k_interlayer)
-        inc = float(self.layer_increment)
-        if not math.isfinite(inc):
-            raise ParameterError("layer_increment", self.layer_increment, "must be finite")
+        check_real("layer_increment", self.layer_increment)
         check_choice("colliders", self.colliders, COLLIDERS)
         check_positive("strain_stiffening", self.strain_stiffening, allow_zero=True)
         check_positive("strain_damping", self.strain_damping, allow_zero=True)
@@ -104,6 +102,12 @@ class Material:
         for name in ("node_gravity", "freeze_rotation", "freeze_bottom_layer"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(name, getattr(self, name), "must be true or false")
+            object.__setattr__(self, name, bool(getattr(self, name)))
+        # Stored as plain floats: an int too big for numpy, a numpy scalar, all alike.
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)):
+                object.__setattr__(self, f.name, float(v))
 
     def replace(self, **changes: Any) -> Material:
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}

@@ -45,16 +45,16 @@ class Topology:
 
     kind: str  # "grid", "beehive" or "multilayer"
     positions: np.ndarray  # (N, 3) float64, rest positions [m]
-    layer: np.ndarray  # (N,) int16, 0 is the top layer, layers stack downward
+    layer: np.ndarray  # (N,) int32, 0 is the top layer, layers stack downward
     grid_index: np.ndarray  # (N, 2) int32, (ix, iy) in the layer's index space
     perimeter: np.ndarray  # (N,) bool, on the perimeter of its own layer
     links: np.ndarray  # (M, 2) int32, node pairs, each pair once
     link_kind: np.ndarray  # (M,) uint8, a LinkKind
     rest_length: np.ndarray  # (M,) float64 [m]
     stiffness_factor: np.ndarray  # (M,) float64, multiplies the material's k and c
-    link_layer: np.ndarray  # (M,) int16, layer of the link (the deeper one if inter-layer)
+    link_layer: np.ndarray  # (M,) int32, layer of the link (the deeper one if inter-layer)
     triangles: np.ndarray  # (T, 3) int32, counter-clockwise seen from +z
-    triangle_layer: np.ndarray  # (T,) int16
+    triangle_layer: np.ndarray  # (T,) int32
     spacing: float  # S [m]
     cells: tuple[int, int]  # cells per side of the index space
     n_layers: int = 1
@@ -64,16 +64,16 @@ class Topology:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "positions", _frozen(self.positions, np.float64))
-        set_(self, "layer", _frozen(self.layer, np.int16))
+        set_(self, "layer", _frozen(self.layer, np.int32))
         set_(self, "grid_index", _frozen(self.grid_index, np.int32))
         set_(self, "perimeter", _frozen(self.perimeter, np.bool_))
         set_(self, "links", _frozen(self.links, np.int32))
         set_(self, "link_kind", _frozen(self.link_kind, np.uint8))
         set_(self, "rest_length", _frozen(self.rest_length, np.float64))
         set_(self, "stiffness_factor", _frozen(self.stiffness_factor, np.float64))
-        set_(self, "link_layer", _frozen(self.link_layer, np.int16))
+        set_(self, "link_layer", _frozen(self.link_layer, np.int32))
         set_(self, "triangles", _frozen(self.triangles, np.int32))
-        set_(self, "triangle_layer", _frozen(self.triangle_layer, np.int16))
+        set_(self, "triangle_layer", _frozen(self.triangle_layer, np.int32))
         set_(self, "cells", (int(self.cells[0]), int(self.cells[1])))
         set_(self, "params", dict(self.params))
         n = len(self.positions)

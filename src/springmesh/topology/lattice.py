@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -27,6 +28,41 @@ GRID_DIAGONAL = ((1, 1), (-1, 1))
 BEEHIVE_OFFSETS = ((-1, 1), (0, 2), (1, 1))
 INTERLAYER_MODES = ("vertical", "vertical+4", "vertical+8", "vertical+6")
 _REL_TOL = 1e-9
+# Checked before anything is allocated: a topology costs about 600 bytes per node (build and
+# statistics) and an engine about 400 bytes per link, so 5 M nodes already take gigabytes.
+MAX_NODES = 5_000_000
+MAX_EXTENT = 1e9  # [m]: beyond this, positions lose every digit below a metre
+
+
+def max_nodes() -> int:
+    """The node limit: MAX_NODES, or the environment's SPRINGMESH_MAX_NODES."""
+    raw = os.environ.get("SPRINGMESH_MAX_NODES")
+    if raw is None:
+        return MAX_NODES
+    try:
+        limit = int(raw)
+    except ValueError:
+        limit = 0
+    if limit < 1:
+        raise ParameterError("SPRINGMESH_MAX_NODES", raw, "must be an integer >= 1")
+    return limit
+
+
+def check_size(nodes: int, name: str, value: Any) -> None:
+    """Refuse, before allocating, a topology of more nodes than the limit."""
+    limit = max_nodes()
+    if nodes > limit:
+        raise ParameterError(
+            name, value, f"makes {nodes:,} nodes, more than the limit of {limit:,} "
+            "(set the environment variable SPRINGMESH_MAX_NODES to allow more)",
+        )  # fmt: skip
+
+
+def check_extent(length: float, name: str, value: Any) -> None:
+    if not length <= MAX_EXTENT:  # also NaN and inf
+        raise ParameterError(
+            name, value, f"makes the mesh {length:.3g} m across, more than {MAX_EXTENT:g} m"
+        )
 
 
 def resolve_cells(
@@ -62,16 +98,25 @@ def resolve_cells(
             )
         if spacing is not None and not math.isclose(spacing, s, rel_tol=_REL_TOL):
             raise ParameterError("spacing", spacing, f"must equal size/cells = {s}")
+        check_size((nx + 1) * (ny + 1), "cells", (nx, ny))
+        check_extent(max(b, h), "size", tuple(size))
         return nx, ny, s
     if cells is not None:
-        return nx, ny, 1.0 if spacing is None else spacing
+        nx, ny, s = nx, ny, 1.0 if spacing is None else spacing
+        check_size((nx + 1) * (ny + 1), "cells", (nx, ny))
+        check_extent(s * max(nx, ny), "spacing", s)
+        return nx, ny, s
     s = 1.0 if spacing is None else spacing
     out = []
     for v in (b, h):
-        n = round(v / s)
+        check_extent(v, "size", tuple(size))
+        ratio = v / s
+        check_size(int(min(ratio, 1e18)) ** 2, "size", tuple(size))  # before any array
+        n = round(ratio)
         if n < 1 or not math.isclose(n * s, v, rel_tol=1e-6):
             raise ParameterError("size", tuple(size), f"must be a whole multiple of spacing {s}")
         out.append(n)
+    check_size((out[0] + 1) * (out[1] + 1), "size", tuple(size))
     return out[0], out[1], s
 
 
@@ -135,16 +180,16 @@ def _layer(
     return Topology(
         kind=kind,
         positions=positions,
-        layer=np.zeros(n, np.int16),
+        layer=np.zeros(n, np.int32),
         grid_index=grid_index,
         perimeter=degree < full_degree,
         links=pairs,
         link_kind=kinds,
         rest_length=rest,
         stiffness_factor=factor,
-        link_layer=np.zeros(len(pairs), np.int16),
+        link_layer=np.zeros(len(pairs), np.int32),
         triangles=_orient_up(positions, triangles),
-        triangle_layer=np.zeros(len(triangles), np.int16),
+        triangle_layer=np.zeros(len(triangles), np.int32),
         spacing=spacing,
         cells=cells,
         params=params,
@@ -198,6 +243,7 @@ def beehive(
     if layout == "area":
         nx = max(1, round(nx / COS30))  # the closest fill of B = nx*S
         ny = 2 * ny  # H / (S*sin30)
+        check_size((nx + 1) * (ny + 1) // 2, "cells", tuple(params["cells"]))
     ids0 = _id_map(nx, ny)
     iy0, ix0 = np.divmod(np.arange(ids0.size), nx + 1)
     exists = ((ix0 + iy0) % 2 == 0).reshape(ids0.shape)
@@ -239,6 +285,12 @@ def multilayer(
     """
     check_choice("base", base, ("grid", "beehive"))
     layers = check_int("layers", layers, 1)
+    if separation is not None:
+        check_positive("separation", separation)
+    nx, ny, s0 = resolve_cells(cells, size, spacing)  # the layer's size, checked first
+    check_size((nx + 1) * (ny + 1) * layers, "layers", layers)
+    check_extent((s0 if separation is None else float(separation)) * layers, "separation",
+                 separation)  # fmt: skip
     if base == "grid":
         top = grid(cells, size, spacing, connectivity, diagonal_factor)
         allowed: tuple[str, ...] = ("vertical", "vertical+4", "vertical+8")

@@ -1,0 +1,99 @@
+"""Bad input at the boundaries (the hardening issue's examples): one clear error naming the
+parameter, before anything is allocated; never a traceback or a wrong answer."""
+
+import dataclasses
+from decimal import Decimal
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import springmesh as sm
+from springmesh import topology as tp
+from springmesh.cli import main
+from springmesh.errors import ParameterError
+
+
+def _one_line_exit_2(capsys, args, needle):
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and needle in err, err
+    return err
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["info", "grid", "--cells", "100000", "100000"], "SPRINGMESH_MAX_NODES"),
+        (["info", "grid", "--cells", "8", "99999999999999999999"], "more than the limit"),
+        (["info", "multilayer", "--cells", "2", "2", "--layers", "99999999999999999999"],
+         "layers"),
+        (["info", "multilayer", "--cells", "3", "10", "--separation", "1e300"], "separation"),
+        (["info", "grid", "--size", "1e308", "1e308", "--spacing", "1e-308"], "size"),
+        (["simulate", "grid", "--cells", "2", "2", "--material", 'layer_increment="top"'],
+         "layer_increment"),
+        (["simulate", "grid", "--cells", "2", "2", "--material", 'c="2"'], "invalid c='2'"),
+        (["simulate", "grid", "--cells", "2", "2", "--material", "k=true"], "invalid k=True"),
+    ],
+)  # fmt: skip
+def test_the_issues_examples_are_one_line_and_exit_2(capsys, args, needle):
+    _one_line_exit_2(capsys, args, needle)
+
+
+def test_the_node_limit_is_checked_before_allocation_and_can_be_raised(monkeypatch):
+    monkeypatch.setenv("SPRINGMESH_MAX_NODES", "20")
+    with pytest.raises(ParameterError, match="25 nodes, more than the limit of 20"):
+        tp.grid((4, 4))
+    with pytest.raises(ParameterError, match="layers"):
+        tp.multilayer((2, 2), layers=3)  # 27 nodes in all, 9 a layer
+    monkeypatch.setenv("SPRINGMESH_MAX_NODES", "25")
+    assert tp.grid((4, 4)).n_nodes == 25
+    monkeypatch.setenv("SPRINGMESH_MAX_NODES", "many")
+    with pytest.raises(ParameterError, match="SPRINGMESH_MAX_NODES"):
+        tp.grid((1, 1))
+
+
+def test_layer_numbers_do_not_wrap_past_32767_layers():
+    top = tp.multilayer((1, 1), layers=40_000)
+    assert top.layer.max() == 39_999 and top.layer.dtype == np.int32
+    assert tp.resource_stats(top, "top")["colliders"] == 4  # int16 wrapped round to 8
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("c", "2"), ("k", True), ("k", Decimal(1)), ("friction", 1j), ("layer_increment", "top"),
+     ("node_mass", b"1"), ("tolerance", float("nan")), ("k", float("inf"))],
+)  # fmt: skip
+def test_material_numbers_are_real_numbers(field, value):
+    with pytest.raises(ParameterError, match=field):
+        sm.Material(**{field: value})
+
+
+def test_material_stores_plain_floats():
+    m = sm.Material(k=2**63, c=np.float32(0.5), node_mass=np.int64(1))
+    assert type(m.k) is float and m.k == 2.0**63 and type(m.c) is float
+    k, _ = m.link_coefficients(tp.grid((1, 1)))  # an int this big once failed in numpy
+    assert np.isfinite(k).all()
+
+
+_NUMBERS = ("k", "c", "node_mass", "friction", "tolerance", "limit_factor", "layer_increment")
+_ANYTHING = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True), st.integers(-(2**70), 2**70),
+    st.text(max_size=4), st.booleans(), st.complex_numbers(), st.none(),
+)  # fmt: skip
+
+
+@given(st.dictionaries(st.sampled_from(_NUMBERS), _ANYTHING, max_size=3))
+def test_material_is_valid_or_refused_by_name(values):
+    try:
+        m = sm.Material(**values)
+    except ParameterError as e:
+        assert e.name in values or e.name == "layer_increment"
+        return
+    for f in dataclasses.fields(m):
+        v = getattr(m, f.name)
+        if isinstance(v, float):
+            assert np.isfinite(v)
+    k, c = m.link_coefficients(tp.grid((1, 1)))
+    assert np.isfinite(k).all() and (k > 0).all() and np.isfinite(c).all()
