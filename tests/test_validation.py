@@ -97,3 +97,44 @@ def test_material_is_valid_or_refused_by_name(values):
             assert np.isfinite(v)
     k, c = m.link_coefficients(tp.grid((1, 1)))
     assert np.isfinite(k).all() and (k > 0).all() and np.isfinite(c).all()
+
+
+@pytest.mark.parametrize(
+    "where, needle",
+    [("folder.obj", "is a folder"), ("missing/x.obj", "does not exist"),
+     ("a_file/x.obj", "is not a folder"), ("x" * 300 + ".obj", "longer than 255 bytes"),
+     ("x.stl", "suffix must be one of")],
+)  # fmt: skip
+def test_output_paths_are_checked_before_anything_is_built(tmp_path, capsys, where, needle):
+    (tmp_path / "folder.obj").mkdir()
+    (tmp_path / "a_file").write_text("")
+    out = str(tmp_path / where)
+    _one_line_exit_2(capsys, ["export", "grid", "--cells", "2", "2", "--out", out], needle)
+    # simulate finds it before the run, not after (a run of 60 s would come first).
+    args = ["simulate", "grid", "--cells", "30", "30", "--cube-mass", "1", "--out", out]
+    _one_line_exit_2(capsys, args, needle)
+    assert not (tmp_path / "missing").exists()  # nothing made behind the user's back
+
+
+def test_a_write_the_system_refuses_is_one_clear_error(tmp_path, monkeypatch):
+    import tempfile
+
+    from springmesh import io
+
+    def full(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(tempfile, "mkstemp", full)
+    with pytest.raises(ParameterError, match="cannot be written: No space left on device"):
+        io.atomic_write_text(tmp_path / "x.json", "{}")
+
+
+@pytest.mark.parametrize("name", ["/tmp/x.png", "../x.png", "sub/x.png", "..", ""])
+def test_viewer_captures_stay_in_the_output_folder(tmp_path, name):
+    from springmesh.viewer.capture import Capture
+
+    cap = Capture(tmp_path / "captures")
+    with pytest.raises(ParameterError, match="must be a file name"):
+        cap.path(name, name_only=True)  # the panel's (perhaps a remote user's)
+    assert cap.path("shot.png", name_only=True) == tmp_path / "captures" / "shot.png"
+    assert cap.path(tmp_path / "cli.png") == tmp_path / "cli.png"  # the command line's

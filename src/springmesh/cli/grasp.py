@@ -7,7 +7,7 @@ import typer
 
 from springmesh.cli.options import checked_engine_options, engine_options
 from springmesh.cli.output import emit
-from springmesh.errors import ParameterError, check_positive
+from springmesh.errors import check_positive
 from springmesh.gripper import GRIPPERS
 
 
@@ -43,8 +43,12 @@ def grasp(
 
     spec = preset(gripper)
     check_positive("lift", lift)
-    if video is not None and video.suffix.lower() != ".mp4":
-        raise ParameterError("video", str(video), "must end in .mp4")
+    from springmesh.io import check_writable
+
+    if video is not None:
+        check_writable(video, (".mp4",), "video")
+    if out is not None:
+        check_writable(out, (".json",))
     opts = checked_engine_options(engine, engine_opts)
     run = start_grasp(spec, lift, finger_speed, engine, opts, scene=cloth_scene(cells, size, k=k))
     if video is None:

@@ -47,6 +47,8 @@ def simulate(
 
     check_positive("cube_mass", cube_mass, allow_zero=True)  # before anything is built
     check_positive("cube_edge", cube_edge)
+    if out is not None:
+        io.check_writable(out, io.SUFFIXES)
     top = build_topology(kind, topology_params)
     mat = Material().replace(**material)
     objects = (Box(edge=cube_edge, mass=cube_mass),) if cube_mass > 0 else ()

@@ -70,6 +70,7 @@ def export(
     or the material (topology, material, optional ground and cube) as MuJoCo MJCF (.xml)."""
     from springmesh import io
 
+    io.check_writable(out, (*io.SUFFIXES, ".xml"))  # before anything is built
     top = build_topology(kind, topology_params)
     if template is not None:
         top = top.with_positions(io.load_template(template))

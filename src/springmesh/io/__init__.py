@@ -1,7 +1,13 @@
 """Reading and writing springmesh files, always atomically."""
 
-from springmesh.io.atomic import atomic_open, atomic_write_bytes, atomic_write_text
+from springmesh.io.atomic import (
+    atomic_open,
+    atomic_write_bytes,
+    atomic_write_text,
+    check_writable,
+)
 from springmesh.io.files import (
+    SUFFIXES,
     export,
     from_dict,
     height_colors,
@@ -14,9 +20,11 @@ from springmesh.io.files import (
 )
 
 __all__ = [
+    "SUFFIXES",
     "atomic_open",
     "atomic_write_bytes",
     "atomic_write_text",
+    "check_writable",
     "export",
     "from_dict",
     "height_colors",

@@ -54,6 +54,7 @@ def run_experiment(name: str, out: Path, engine: str, options: Mapping[str, Any]
     inputs = experiment_inputs(name, engine, options)
     tag = "-".join([engine, *map(str, make_options(engine, options).to_dict().values())])
     path = out / "experiments" / f"{name}_{tag}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
     try:
         stored = json.loads(path.read_text())
         if stored.get("inputs") == inputs:

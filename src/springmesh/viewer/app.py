@@ -119,8 +119,9 @@ class ViewerApp:
             "drag": lambda: self.set_dragging(p.drag.value),
             "grasp": lambda: self.start_grasp(p.gripper.value, p.lift.value),
             "show": lambda: self.sync.set_visibility(p.show()),
-            "screenshot": lambda: self.screenshot(p.shot_path.value),
-            "record": lambda: self.set_recording(p.record.value),
+            # The panel's names are file names only: it may be a remote user's.
+            "screenshot": lambda: self.screenshot(p.shot_path.value, name_only=True),
+            "record": lambda: self.set_recording(p.record.value, name_only=True),
         }
 
     def request(self, name: str, fn: Callable[[], Any]) -> None:
@@ -268,18 +269,20 @@ class ViewerApp:
         """The current state rendered offscreen (no browser): (H, W, 3) uint8."""
         return self.capture.frame(self.sim, self.grasp, self.panel.show(), width, height)
 
-    def screenshot(self, path: str | Path) -> Path:
+    def screenshot(self, path: str | Path, name_only: bool = False) -> Path:
         with self.session.lock:
-            out = self.capture.screenshot(path, self.frame())
+            out = self.capture.screenshot(path, self.frame(), name_only)
         self.message(f"screenshot: {out}")
         return out
 
-    def set_recording(self, on: bool, path: str | Path | None = None) -> None:
+    def set_recording(
+        self, on: bool, path: str | Path | None = None, name_only: bool = False
+    ) -> None:
         """Start (to ``path``, default the panel's MP4 name) or stop recording."""
         if on and self.capture.recording is None:
             if path is not None:
                 self.panel.rec_path.value = str(path)
-            rec = self.capture.start(self.panel.rec_path.value, self.sim.time)
+            rec = self.capture.start(self.panel.rec_path.value, self.sim.time, name_only)
             self.message(f"recording to {rec.path}")
         elif not on and self.capture.recording is not None:
             rec = self.capture.stop()

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from springmesh.engines import Simulation, Tearing
+from springmesh.errors import ParameterError
 from springmesh.gripper import GraspResult, GraspRun
 from springmesh.measure import intact_triangles
 from springmesh.viewer.config import Show
@@ -125,9 +126,19 @@ class Capture:
         self.renderer: Renderer | None = None
         self.recording: Recording | None = None
 
-    def path(self, name: str | os.PathLike) -> Path:
+    def path(self, name: str | os.PathLike, name_only: bool = False) -> Path:
+        """Where a capture goes: ``name`` in the output folder (a path as given, from the
+        command line). ``name_only``: a file name and nothing else, always in the output
+        folder; the panel's, which can be a remote user's who must not write anywhere."""
         p = Path(name)
-        return p if p.is_absolute() else self.out_dir / p
+        if name_only and (p.name != str(name) or p.name in ("", ".", "..")):
+            raise ParameterError(
+                "capture", str(name), f"must be a file name (it is written in {self.out_dir})"
+            )
+        if p.is_absolute():
+            return p
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        return self.out_dir / p
 
     def new_simulation(self, time: float) -> None:
         """Frame the next one afresh; a recording goes on from the new clock."""
@@ -148,11 +159,13 @@ class Capture:
             r = self.renderer = fitted_renderer(sim, grasp, width, height)
         return draw_frame(r, sim, grasp, show)
 
-    def screenshot(self, name: str | os.PathLike, image: np.ndarray) -> Path:
-        return write_png(self.path(name), image)
+    def screenshot(
+        self, name: str | os.PathLike, image: np.ndarray, name_only: bool = False
+    ) -> Path:
+        return write_png(self.path(name, name_only), image)
 
-    def start(self, name: str | os.PathLike, time: float) -> Recording:
-        self.recording = Recording(self.path(name), RECORD_FPS, time)
+    def start(self, name: str | os.PathLike, time: float, name_only: bool = False) -> Recording:
+        self.recording = Recording(self.path(name, name_only), RECORD_FPS, time)
         return self.recording
 
     def stop(self) -> Recording | None:
