@@ -138,3 +138,100 @@ def test_viewer_captures_stay_in_the_output_folder(tmp_path, name):
         cap.path(name, name_only=True)  # the panel's (perhaps a remote user's)
     assert cap.path("shot.png", name_only=True) == tmp_path / "captures" / "shot.png"
     assert cap.path(tmp_path / "cli.png") == tmp_path / "cli.png"  # the command line's
+
+
+def _topology_file(tmp_path, suffix=".json"):
+    from springmesh import io
+
+    path = tmp_path / f"t{suffix}"
+    io.export(tp.grid((2, 2)), path)
+    return path
+
+
+def test_a_template_of_another_grid_shape_is_refused_with_its_shape(tmp_path, capsys):
+    # The original's template4_10X30.json case: 341 nodes fit --cells 30 10 by count only.
+    from springmesh import io
+
+    io.save_template(tmp_path / "t.json", tp.grid((10, 30), size=(5, 15)).positions)
+    args = ["export", "grid", "--cells", "30", "10", "--size", "15", "5", "--template"]
+    err = _one_line_exit_2(capsys, [*args, str(tmp_path / "t.json"), "--out",
+                                    str(tmp_path / "x.obj")], "11 x 31 nodes")  # fmt: skip
+    assert "--cells 10 30" in err
+    args = ["export", "grid", "--cells", "10", "30", "--size", "5", "15", "--template"]
+    assert main([*args, str(tmp_path / "t.json"), "--out", str(tmp_path / "x.obj")]) == 0
+
+
+@pytest.mark.parametrize(
+    "content, needle",
+    [(b"\x00\xff\xfe binary", "not a text"), (b"[" * 100_000, "nested too deeply"),
+     (b"{not json", "not valid JSON"), (b'{"positions": [[1, 2, 3]]}', "springmesh template"),
+     (b'{"format": "springmesh.template/1", "positions": [[1, 2], [3, 4], [5, 6]]}',
+      "[x, y, z]"),
+     (b'{"format": "springmesh.template/1", "positions": [[true, 2, 3]]}', "[x, y, z]"),
+     (b'{"format": "springmesh.template/1", "positions": [["1", 2, 3]]}', "[x, y, z]"),
+     (b'{"array": [{"x": 1, "y": "abc", "z": 0}]}', "Unity entries"),
+     (b'{"array": [{"x": 1, "z": 0}]}', "Unity entries")],
+)  # fmt: skip
+def test_bad_templates_are_one_error_naming_the_file(tmp_path, content, needle):
+    from springmesh import io
+
+    path = tmp_path / "t.json"
+    path.write_bytes(content)
+    with pytest.raises(ParameterError, match="template") as e:
+        io.load_template(path)
+    assert needle in str(e.value)
+
+
+def _edit_json(path, **changes):
+    import json
+
+    d = json.loads(path.read_text())
+    for key, value in changes.items():
+        if isinstance(value, dict):
+            d[key].update(value)
+        else:
+            d[key] = value
+    path.write_text(json.dumps(d))
+
+
+@pytest.mark.parametrize(
+    "changes, needle",
+    [({"links": {"data": [0, 99] * 20}}, "links"),
+     ({"links": {"data": [-1, 1] * 20}}, "links"),
+     ({"links": {"data": [0.5, 1] * 20}}, "links"),
+     ({"positions": {"data": [float("nan")] * 27}}, "positions"),
+     ({"positions": {"data": [True] * 27}}, "positions"),
+     ({"spacing": -1.0}, "spacing"), ({"link_kind": {"data": [7] * 20}}, "link_kind"),
+     ({"n_layers": 0}, "n_layers"), ({"kind": "torus"}, "kind"),
+     ({"positions": {"data": [1, 2] * 9, "shape": [9, 2]}}, "positions"),
+     ({"positions": {"data": [1] * 5}}, "positions"),
+     ({"cells": [2]}, "cells"), ({"format": "other"}, "format")],
+)  # fmt: skip
+def test_a_damaged_topology_json_is_refused_by_field(tmp_path, changes, needle):
+    from springmesh import io
+
+    path = _topology_file(tmp_path)
+    _edit_json(path, **changes)
+    with pytest.raises(ParameterError, match="file") as e:
+        io.load(path)
+    assert needle in str(e.value)
+
+
+def test_damaged_and_oversized_npz_are_refused_before_inflating(tmp_path, monkeypatch):
+    import zipfile
+
+    from springmesh import io
+
+    path = _topology_file(tmp_path, ".npz")
+    assert io.load(path).n_nodes == 9
+    data = path.read_bytes()
+    for cut in (10, len(data) // 2, len(data) - 5):
+        (tmp_path / "cut.npz").write_bytes(data[:cut])
+        with pytest.raises(ParameterError, match="file"):
+            io.load(tmp_path / "cut.npz")
+    bomb = tmp_path / "bomb.npz"
+    with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("positions.npy", b"\0" * 50_000_000)  # 50 MB of zeros: 50 kB on disk
+    monkeypatch.setenv("SPRINGMESH_MAX_NODES", "1000")  # so the cap is 400 kB
+    with pytest.raises(ParameterError, match="inflates to 50,000,000 bytes"):
+        io.load(bomb)

@@ -15,7 +15,7 @@ from springmesh.cli.options import (
     topology_options,
 )
 from springmesh.cli.output import emit
-from springmesh.errors import check_choice
+from springmesh.errors import ParameterError, check_choice
 from springmesh.material import COLLIDERS
 
 
@@ -73,7 +73,11 @@ def export(
     io.check_writable(out, (*io.SUFFIXES, ".xml"))  # before anything is built
     top = build_topology(kind, topology_params)
     if template is not None:
-        top = top.with_positions(io.load_template(template))
+        positions = io.load_template(template)
+        why = io.template_shape_error(top, positions)
+        if why is not None:
+            raise ParameterError("template", str(template), why)
+        top = top.with_positions(positions)
     if out.suffix.lower() != ".xml":
         path = io.export(top, out)
         emit({"out": str(path), "nodes": top.n_nodes, "triangles": len(top.triangles)}, as_json)

@@ -15,6 +15,7 @@ from springmesh.io.files import (
     load_template,
     save_template,
     surface_mesh,
+    template_shape_error,
     to_dict,
     unity_to_zup,
 )
@@ -32,6 +33,7 @@ __all__ = [
     "load_template",
     "save_template",
     "surface_mesh",
+    "template_shape_error",
     "to_dict",
     "unity_to_zup",
 ]

@@ -96,26 +96,98 @@ def from_dict(d: dict[str, Any]) -> Topology:
             raise ParameterError("file", f"missing field {f.name!r}", "not a springmesh topology")
         v = d[f.name]
         if f.name in ARRAY_FIELDS:
-            v = np.asarray(v["data"], dtype=np.dtype(v["dtype"])).reshape(v["shape"])
+            try:
+                # The values as they are (a 0.5 stays 0.5, to be refused as an index, not
+                # cut to 0); the declared dtype only where there are none.
+                data = v["data"]
+                a = np.asarray(data) if len(data) else np.zeros(0, np.dtype(v["dtype"]))
+                v = a.reshape(v["shape"])
+            except (KeyError, TypeError, ValueError, OverflowError) as e:
+                raise ParameterError(f.name, "the stored array", f"is damaged ({e})") from None
         kwargs[f.name] = v
     kwargs["cells"] = tuple(kwargs["cells"])
     return Topology(**kwargs)
 
 
-def load(path: str | os.PathLike) -> Topology:
-    """Load a topology written by :func:`export` as .json or .npz."""
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix == ".json":
-        return from_dict(json.loads(path.read_text()))
-    if suffix == ".npz":
+def max_file_bytes() -> int:
+    """The most a file may hold once read (or decompressed): about 400 bytes per node of
+    the node limit (a topology's arrays and their JSON text)."""
+    from springmesh.topology.lattice import max_nodes
+
+    return 400 * max_nodes()
+
+
+def _read_json(path: Path, name: str) -> Any:
+    """A JSON file's content, every way it can fail as one ParameterError naming the file."""
+    cap = max_file_bytes()
+    try:
+        size = path.stat().st_size
+        if size > cap:
+            raise ParameterError(name, str(path), f"is {size:,} bytes, more than {cap:,}")
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except ParameterError:
+        raise
+    except OSError as e:
+        raise ParameterError(name, str(path), f"cannot be read: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise ParameterError(name, str(path), "is not a text (UTF-8 JSON) file") from None
+    except json.JSONDecodeError as e:
+        raise ParameterError(
+            name, str(path), f"is not valid JSON ({e.msg}, line {e.lineno})"
+        ) from None
+    except RecursionError:
+        raise ParameterError(name, str(path), "is JSON nested too deeply") from None
+
+
+def _read_npz(path: Path) -> dict[str, Any]:
+    """The topology dict of an NPZ file; its sizes checked before anything is inflated."""
+    import zipfile
+
+    cap = max_file_bytes()
+    try:
+        with zipfile.ZipFile(path) as zf:
+            inflated = sum(info.file_size for info in zf.infolist())
+            if inflated > cap:
+                raise ParameterError(
+                    "file", str(path), f"inflates to {inflated:,} bytes, more than {cap:,}"
+                )
         with np.load(path, allow_pickle=False) as z:
             d = json.loads(str(z["__meta__"]))
+            if not isinstance(d, dict):
+                raise ParameterError("file", str(path), "is not a springmesh topology")
             for name in ARRAY_FIELDS:
                 a = z[name]
                 d[name] = {"dtype": a.dtype.str, "shape": list(a.shape), "data": a.ravel().tolist()}
+        return d
+    except ParameterError:
+        raise
+    except OSError as e:
+        raise ParameterError("file", str(path), f"cannot be read: {e.strerror or e}") from None
+    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, RecursionError) as e:
+        raise ParameterError("file", str(path), f"is not a springmesh NPZ ({e})") from None
+    except Exception as e:  # zlib.error and the like: a damaged file, said in one line
+        raise ParameterError("file", str(path), f"is damaged ({type(e).__name__})") from None
+
+
+def load(path: str | os.PathLike) -> Topology:
+    """Load a topology written by :func:`export` as .json or .npz; anything else in the file
+    is one ParameterError that names the file and what is wrong."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".json":
+        d = _read_json(path, "file")
+    elif suffix == ".npz":
+        d = _read_npz(path)
+    else:
+        raise ParameterError("path", str(path), "must end in .json or .npz to load a topology")
+    if not isinstance(d, dict):
+        raise ParameterError("file", str(path), "is not a springmesh topology")
+    try:
         return from_dict(d)
-    raise ParameterError("path", str(path), "must end in .json or .npz to load a topology")
+    except ParameterError as e:
+        raise ParameterError("file", str(path), f"is not a valid topology: {e}") from None
+    except (KeyError, TypeError, ValueError, OverflowError) as e:
+        raise ParameterError("file", str(path), f"is not a springmesh topology ({e})") from None
 
 
 # -- node-position templates ------------------------------------------------------------
@@ -130,6 +202,41 @@ def save_template(path: str | os.PathLike, positions: np.ndarray) -> None:
     atomic_write_text(path, json.dumps({"format": TEMPLATE_FORMAT, "positions": p.tolist()}))
 
 
+def _is_xyz(row: Any) -> bool:
+    """Three real numbers (not text, booleans or null)."""
+    return (
+        isinstance(row, (list, tuple))
+        and len(row) == 3
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row)
+    )
+
+
+def template_shape_error(top: Topology, positions: np.ndarray) -> str | None:
+    """Why ``positions`` (a template) do not fit ``top``: None if every link keeps a length
+    within a factor 1.5 of the topology's, else what shape of grid the template has."""
+    p = np.asarray(positions, dtype=np.float64)
+    if p.shape != top.positions.shape:
+        return f"has {len(p)} nodes; the mesh has {top.n_nodes}"
+    if not top.n_links:
+        return None
+    ratio = np.linalg.norm(p[top.links[:, 1]] - p[top.links[:, 0]], axis=1) / top.rest_length
+    if ratio.min() > 0 and ratio.max() / ratio.min() <= 1.5:
+        return None
+    n = len(p)
+    for cols in range(2, n):  # a grid template: rows of `cols` nodes, row after row
+        if n % cols:
+            continue
+        step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        in_row = np.ones(n - 1, bool)
+        in_row[cols - 1 :: cols] = False
+        if in_row.any() and step[in_row].max() <= 1.5 * step[in_row].min():
+            return (
+                f"is a grid of {cols} x {n // cols} nodes (--cells {cols - 1} {n // cols - 1}),"
+                f" not this mesh's: its links would be {ratio.max():.2g}x their length"
+            )
+    return f"does not fit this mesh: its links would be {ratio.max():.2g}x their length"
+
+
 def unity_to_zup(xyz: np.ndarray) -> np.ndarray:
     """Unity (left-handed, Y-up) to springmesh (right-handed, z-up): swap y and z."""
     return np.asarray(xyz, dtype=np.float64)[:, [0, 2, 1]]
@@ -137,19 +244,22 @@ def unity_to_zup(xyz: np.ndarray) -> np.ndarray:
 
 def load_template(path: str | os.PathLike) -> np.ndarray:
     """Node positions (N, 3), z-up, from a springmesh template or an original Unity template."""
-    try:
-        d = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as e:
-        raise ParameterError("template", str(path), f"must be a readable JSON file ({e})") from None
+    d = _read_json(Path(path), "template")
     if isinstance(d, dict) and d.get("format") == TEMPLATE_FORMAT:
-        p = np.asarray(d["positions"], dtype=np.float64).reshape(-1, 3)
-    elif isinstance(d, dict) and isinstance(d.get("array"), list):
-        try:
-            yup = np.array([[v["x"], v["y"], v["z"]] for v in d["array"]], dtype=np.float64)
-        except (KeyError, TypeError):
+        rows = d.get("positions")
+        if not isinstance(rows, list) or not all(_is_xyz(r) for r in rows):
             raise ParameterError(
-                "template", str(path), 'Unity entries must be {"x":..,"y":..,"z":..}'
-            ) from None
+                "template", str(path), "positions must be a list of [x, y, z] numbers"
+            )
+        p = np.array(rows, dtype=np.float64).reshape(-1, 3)
+    elif isinstance(d, dict) and isinstance(d.get("array"), list):
+        entries = d["array"]
+        ok = all(isinstance(v, dict) and _is_xyz([v.get(k) for k in "xyz"]) for v in entries)
+        if not ok:
+            raise ParameterError(
+                "template", str(path), 'Unity entries must be {"x": .., "y": .., "z": ..} numbers'
+            )
+        yup = np.array([[v["x"], v["y"], v["z"]] for v in entries], dtype=np.float64)
         p = unity_to_zup(yup.reshape(-1, 3))
     else:
         raise ParameterError(

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from springmesh.errors import ParameterError
+from springmesh.errors import ParameterError, check_int, check_positive
 
 
 class LinkKind(IntEnum):
@@ -26,6 +26,41 @@ class LinkKind(IntEnum):
 
 
 LINK_KIND_NAMES: tuple[str, ...] = tuple(k.name.lower() for k in LinkKind)
+
+
+KINDS = ("grid", "beehive", "multilayer")
+_DTYPES: dict[str, Any] = {
+    "positions": np.float64, "layer": np.int32, "grid_index": np.int32, "perimeter": np.bool_,
+    "links": np.int32, "link_kind": np.uint8, "rest_length": np.float64,
+    "stiffness_factor": np.float64, "link_layer": np.int32, "triangles": np.int32,
+    "triangle_layer": np.int32,
+}  # fmt: skip
+
+
+def _checked_array(name: str, a: Any, dtype: Any) -> np.ndarray:
+    """``a`` as a frozen array of ``dtype``, refusing what would change meaning on the way:
+    complex numbers, text, fractional or out-of-range integers, non-boolean flags."""
+    try:
+        arr = np.asarray(a)
+    except (TypeError, ValueError):
+        raise ParameterError(name, type(a).__name__, "must be an array of numbers") from None
+    kind = arr.dtype.kind
+    want = np.dtype(dtype)
+    if want.kind == "b":
+        ok = kind == "b" or (kind in "iu" and arr.size and set(np.unique(arr)) <= {0, 1})
+        ok = ok or arr.size == 0
+    elif want.kind in "iu":
+        ok = kind in "iub" or arr.size == 0
+        if kind == "f" and arr.size and np.isfinite(arr).all() and (arr == np.round(arr)).all():
+            ok = True  # whole numbers written as floats (JSON)
+        if ok and arr.size and kind != "b":
+            info = np.iinfo(want)
+            ok = arr.min() >= info.min and arr.max() <= info.max
+    else:
+        ok = kind in "fiu" or arr.size == 0
+    if not ok:
+        raise ParameterError(name, f"array of {arr.dtype}", f"must hold {want} values")
+    return _frozen(arr, dtype)
 
 
 def _frozen(a: np.ndarray, dtype: Any) -> np.ndarray:
@@ -62,30 +97,61 @@ class Topology:
     params: dict[str, Any] = dataclasses.field(default_factory=dict)  # how it was built
 
     def __post_init__(self) -> None:
+        # Validated here, once, for every way a topology is made (builders and files): what a
+        # file may hold is anything, so types, shapes, ranges and indices are all checked.
         set_ = object.__setattr__
-        set_(self, "positions", _frozen(self.positions, np.float64))
-        set_(self, "layer", _frozen(self.layer, np.int32))
-        set_(self, "grid_index", _frozen(self.grid_index, np.int32))
-        set_(self, "perimeter", _frozen(self.perimeter, np.bool_))
-        set_(self, "links", _frozen(self.links, np.int32))
-        set_(self, "link_kind", _frozen(self.link_kind, np.uint8))
-        set_(self, "rest_length", _frozen(self.rest_length, np.float64))
-        set_(self, "stiffness_factor", _frozen(self.stiffness_factor, np.float64))
-        set_(self, "link_layer", _frozen(self.link_layer, np.int32))
-        set_(self, "triangles", _frozen(self.triangles, np.int32))
-        set_(self, "triangle_layer", _frozen(self.triangle_layer, np.int32))
-        set_(self, "cells", (int(self.cells[0]), int(self.cells[1])))
+        if self.kind not in KINDS:
+            raise ParameterError("kind", self.kind, "must be one of " + ", ".join(KINDS))
+        for name, dtype in _DTYPES.items():
+            set_(self, name, _checked_array(name, getattr(self, name), dtype))
+        if len(self.cells) != 2:
+            raise ParameterError("cells", self.cells, "must be two integers >= 1")
+        set_(self, "cells", tuple(check_int("cells", c, 1) for c in self.cells))
+        set_(self, "spacing", check_positive("spacing", self.spacing))
+        set_(self, "n_layers", check_int("n_layers", self.n_layers, 1))
+        set_(self, "layer_separation", check_positive(
+            "layer_separation", self.layer_separation, allow_zero=True))  # fmt: skip
+        if not isinstance(self.params, dict):
+            raise ParameterError("params", self.params, "must be a mapping")
         set_(self, "params", dict(self.params))
         n = len(self.positions)
-        if self.positions.shape != (n, 3):
-            raise ValueError(f"positions must be (N, 3), got {self.positions.shape}")
-        for name in ("layer", "perimeter", "grid_index"):
-            if len(getattr(self, name)) != n:
-                raise ValueError(f"{name} must have one row per node ({n})")
+        shapes = {
+            "positions": (n, 3), "layer": (n,), "grid_index": (n, 2), "perimeter": (n,),
+            "links": (len(self.links), 2), "triangles": (len(self.triangles), 3),
+        }  # fmt: skip
         m = len(self.links)
         for name in ("link_kind", "rest_length", "stiffness_factor", "link_layer"):
-            if len(getattr(self, name)) != m:
-                raise ValueError(f"{name} must have one entry per link ({m})")
+            shapes[name] = (m,)
+        shapes["triangle_layer"] = (len(self.triangles),)
+        for name, shape in shapes.items():
+            if getattr(self, name).shape != shape:
+                got = getattr(self, name).shape
+                raise ParameterError(name, f"array of shape {got}", f"must have shape {shape}")
+        for name in ("positions", "rest_length", "stiffness_factor"):
+            if not np.isfinite(getattr(self, name)).all():
+                raise ParameterError(name, "array with NaN/inf", "must be finite")
+        if m and not (self.rest_length > 0).all():
+            raise ParameterError("rest_length", "a length <= 0", "must be > 0")
+        if m and not (self.stiffness_factor > 0).all():
+            raise ParameterError("stiffness_factor", "a factor <= 0", "must be > 0")
+        for name, top in (("links", n), ("triangles", n)):
+            a = getattr(self, name)
+            if a.size and (a.min() < 0 or a.max() >= top):
+                raise ParameterError(
+                    name, "an index out of range", f"must be node indices 0..{n - 1}"
+                )
+        if m and (self.links[:, 0] == self.links[:, 1]).any():
+            raise ParameterError("links", "a link from a node to itself", "must join two nodes")
+        if m and self.link_kind.max() >= len(LinkKind):
+            raise ParameterError(
+                "link_kind", int(self.link_kind.max()), f"must be one of {LINK_KIND_NAMES}"
+            )
+        for name in ("layer", "link_layer", "triangle_layer"):
+            a = getattr(self, name)
+            if a.size and (a.min() < 0 or a.max() >= self.n_layers):
+                raise ParameterError(
+                    name, "a layer out of range", f"must be in 0..{self.n_layers - 1}"
+                )
 
     # -- sizes -------------------------------------------------------------------------
     @property
