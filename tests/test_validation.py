@@ -235,3 +235,42 @@ def test_damaged_and_oversized_npz_are_refused_before_inflating(tmp_path, monkey
     monkeypatch.setenv("SPRINGMESH_MAX_NODES", "1000")  # so the cap is 400 kB
     with pytest.raises(ParameterError, match="inflates to 50,000,000 bytes"):
         io.load(bomb)
+
+
+def test_the_viewer_serves_this_machine_unless_told_otherwise(capsys):
+    from springmesh.cli.view import is_loopback
+
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.0.2.1")
+    _one_line_exit_2(capsys, ["view", "--host", "0.0.0.0", "--steps", "1"], "--allow-remote")
+
+
+def test_a_taken_port_is_an_error_not_a_silent_move(capsys):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        args = ["view", "--port", str(port), "--steps", "1"]
+        _one_line_exit_2(capsys, args, "is taken")
+
+
+def test_the_viewer_panel_cannot_ask_for_a_huge_mesh():
+    from springmesh.viewer.config import ViewerConfig
+
+    with pytest.raises(ParameterError, match="the viewer draws at most"):
+        ViewerConfig(cells=(2000, 2000), size=None).topology()
+    with pytest.raises(ParameterError, match="the viewer draws at most"):
+        ViewerConfig(kind="multilayer", cells=(200, 200), size=None, layers=10).topology()
+
+
+def test_a_divergence_names_its_cause_in_readable_numbers():
+    from springmesh.rest import stability_hint
+    from springmesh.scene import Scene
+
+    stiff = stability_hint(Scene(tp.grid((2, 2)), sm.Material(k=1e300)))
+    assert "1.19e+149" in stiff and len(stiff) < 300
+    damped = stability_hint(Scene(tp.grid((2, 2)), sm.Material(c=1e300)))
+    assert "dt*c_max/m = 1.41e+300" in damped
+    assert "c_max" not in stability_hint(Scene(tp.grid((2, 2)), sm.Material()))

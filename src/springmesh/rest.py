@@ -83,12 +83,22 @@ def stiffest_link(scene: Scene) -> tuple[float, float]:
 
 
 def stability_hint(scene: Scene) -> str:
-    """Name the likely cause of numerical trouble: the step against the fastest spring."""
+    """Name the likely cause of numerical trouble: the step against the fastest spring, and
+    against the strongest damper where that one is beyond the step too."""
     k_max, omega_dt = stiffest_link(scene)
-    return (
-        f"dt*sqrt(k_max/m) = {omega_dt:.2f} (dt={scene.dt} s, k_max={k_max:.3g} N/m, "
-        f"m={scene.material.node_mass} kg); above ~1 the step is too large for k/m: "
-        "lower dt or k, raise node_mass, or use a more accurate engine or profile"
+    m = scene.material.node_mass
+    _, c = scene.material.link_coefficients(scene.topology)
+    c_max = float(c.max(initial=scene.material.c))
+    damp_dt = scene.dt * c_max / m
+    hint = (
+        f"dt*sqrt(k_max/m) = {omega_dt:.3g} (dt={scene.dt:g} s, k_max={k_max:.3g} N/m, "
+        f"m={m:g} kg)"
+    )
+    if damp_dt > 1e3:  # far past what a step's implicit damping still resolves
+        hint += f" and dt*c_max/m = {damp_dt:.3g} (c_max={c_max:.3g} N s/m)"
+    return hint + (
+        "; above ~1 the step is too large for k/m: lower dt or k, raise node_mass, or use a "
+        "more accurate engine or profile"
     )
 
 

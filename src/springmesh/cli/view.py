@@ -18,6 +18,32 @@ from springmesh.gripper import GRIPPERS
 from springmesh.viewer.config import DEFAULT_MATERIAL
 
 
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is this machine only (127.0.0.0/8, ::1, localhost)."""
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def port_taken(host: str, port: int) -> bool:
+    """Whether something already listens on ``host``:``port`` (viser would move on)."""
+    import socket
+
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, port))
+        except OSError:
+            return True
+    return False
+
+
 @material_options(joint=DEFAULT_MATERIAL.joint)
 @engine_options()
 def view(
@@ -25,8 +51,14 @@ def view(
     engine: str,
     engine_opts: dict[str, Any],
     kind: KindArg = Kind.grid,
-    host: Annotated[str, typer.Option(help="Interface to serve on.")] = "127.0.0.1",
-    port: Annotated[int, typer.Option(help="Port (the next free one if taken; 0: any).")] = 8080,
+    host: Annotated[
+        str, typer.Option(help="Interface to serve on (other than loopback: needs --allow-remote).")
+    ] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="Port (an error if taken; 0: any free one).")] = 8080,
+    allow_remote: Annotated[
+        bool,
+        typer.Option(help="Serve beyond this machine: anyone who reaches the port can drive it."),
+    ] = False,
     cells: Annotated[tuple[int, int], typer.Option(help="Cells per side, x y.")] = (20, 20),
     size: Annotated[tuple[float, float] | None, typer.Option(help="Base B and height H [m].")] = (
         20.0,
@@ -65,6 +97,15 @@ def view(
         check_int("steps", steps, 1)
     if not 0 <= port <= 65535:
         raise ParameterError("port", port, "must be in 0..65535")
+    if not is_loopback(host) and not allow_remote:
+        raise ParameterError(
+            "host", host, "serves beyond this machine: add --allow-remote to mean it "
+            "(whoever reaches the port drives the viewer and writes its captures)",
+        )  # fmt: skip
+    if port != 0 and port_taken(host, port):
+        raise ParameterError("port", port, "is taken: choose another, or 0 for any free one")
+    if not is_loopback(host):
+        typer.echo(f"springmesh: warning: serving on {host}: reachable from the network", err=True)
     if grasp is not None:
         preset(grasp)  # refused before the server starts
     config = ViewerConfig(

@@ -18,6 +18,9 @@ KINDS = tp.KINDS
 DEFAULT_MATERIAL = Material(joint="configurable")
 
 
+VIEWER_MAX_NODES = 250_000  # a 500 x 500 grid: beyond, the browser stalls
+
+
 @dataclasses.dataclass(frozen=True)
 class ViewerConfig:
     """Everything the panel's "Rebuild" applies. Checked by building it (see :meth:`scene`);
@@ -36,6 +39,16 @@ class ViewerConfig:
     options: dict[str, Any] = dataclasses.field(default_factory=dict)  # the engine's
 
     def topology(self) -> tp.Topology:
+        # A live browser view: its own cap, far below the library's, and checked first (the
+        # panel may be a remote user's).
+        per_layer = (self.cells[0] + 1) * (self.cells[1] + 1)
+        layers = self.layers if self.kind == "multilayer" else 1
+        if per_layer * max(1, int(layers)) > VIEWER_MAX_NODES:
+            raise ParameterError(
+                "cells", tuple(self.cells),
+                f"makes {per_layer * layers:,} nodes: the viewer draws at most "
+                f"{VIEWER_MAX_NODES:,} (springmesh simulate runs larger meshes)",
+            )  # fmt: skip
         return tp.build(
             self.kind, cells=self.cells, size=self.size, spacing=self.spacing,
             layers=self.layers, diagonal_factor=self.diagonal_factor,
