@@ -2,17 +2,21 @@
 parameter, before anything is allocated; never a traceback or a wrong answer."""
 
 import dataclasses
+import os
 from decimal import Decimal
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import springmesh as sm
 from springmesh import topology as tp
 from springmesh.cli import main
 from springmesh.errors import ParameterError
+
+# The longer campaign: SPRINGMESH_FUZZ_EXAMPLES=10000 (docs/validation.md).
+_CAMPAIGN = settings(max_examples=int(os.environ.get("SPRINGMESH_FUZZ_EXAMPLES", "100")))
 
 
 def _one_line_exit_2(capsys, args, needle):
@@ -84,6 +88,7 @@ _ANYTHING = st.one_of(
 )  # fmt: skip
 
 
+@_CAMPAIGN
 @given(st.dictionaries(st.sampled_from(_NUMBERS), _ANYTHING, max_size=3))
 def test_material_is_valid_or_refused_by_name(values):
     try:
@@ -95,7 +100,11 @@ def test_material_is_valid_or_refused_by_name(values):
         v = getattr(m, f.name)
         if isinstance(v, float):
             assert np.isfinite(v)
-    k, c = m.link_coefficients(tp.grid((1, 1)))
+    try:
+        k, c = m.link_coefficients(tp.grid((1, 1)))
+    except ParameterError as e:  # finite, but too large once scaled by the mesh's factors
+        assert e.name in ("k", "c") and "too large" in str(e)
+        return
     assert np.isfinite(k).all() and (k > 0).all() and np.isfinite(c).all()
 
 
@@ -274,3 +283,51 @@ def test_a_divergence_names_its_cause_in_readable_numbers():
     damped = stability_hint(Scene(tp.grid((2, 2)), sm.Material(c=1e300)))
     assert "dt*c_max/m = 1.41e+300" in damped
     assert "c_max" not in stability_hint(Scene(tp.grid((2, 2)), sm.Material()))
+
+
+_NUM = st.one_of(
+    st.integers(-5, 40).map(str), st.sampled_from(["nan", "inf", "-inf", "1e308", "0", "abc",
+                                                   "1e-308", "99999999999999999999", "", "2.5"]),
+    st.floats(allow_nan=False, allow_infinity=False, width=32).map(repr),
+)  # fmt: skip
+_OPTION = st.one_of(
+    st.tuples(st.sampled_from(["--cells", "--size"]), _NUM, _NUM),
+    st.tuples(st.sampled_from(["--spacing", "--connectivity", "--layers", "--separation",
+                               "--diagonal-factor"]), _NUM),
+    st.tuples(st.sampled_from(["--layout", "--interlayer", "--base", "--colliders"]),
+              st.sampled_from(["paper", "area", "vertical", "vertical+4", "grid", "beehive",
+                               "top", "all", "x", ""])),
+)  # fmt: skip
+
+
+@_CAMPAIGN
+@given(
+    st.sampled_from(["info grid", "info beehive", "info multilayer", "table1"]),
+    st.lists(_OPTION, max_size=4),
+)
+def test_cli_property_exit_0_with_standard_json_or_one_line_exit_2(command, options):
+    import contextlib
+    import io as stdio
+    import json
+
+    if command == "table1":
+        options = [o for o in options if o[0] in ("--cells", "--spacing")]
+    args = [*command.split(), *(x for o in options for x in o), "--json"]
+    out, err = stdio.StringIO(), stdio.StringIO()
+    old = os.environ.get("SPRINGMESH_MAX_NODES")
+    os.environ["SPRINGMESH_MAX_NODES"] = "5000"  # the property, not the machine's memory
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(args)
+    finally:
+        if old is None:
+            del os.environ["SPRINGMESH_MAX_NODES"]
+        else:
+            os.environ["SPRINGMESH_MAX_NODES"] = old
+    if code == 0:
+        json.loads(out.getvalue(), parse_constant=lambda c: pytest.fail(f"not JSON: {c}"))
+        assert err.getvalue() == ""
+    else:
+        assert code == 2, (args, err.getvalue())
+        lines = err.getvalue().strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("springmesh: error:"), (args, lines)

@@ -141,8 +141,12 @@ class Material:
         if self.diagonal_factor is not None:
             factor = np.where(kinds == LinkKind.DIAGONAL, self.diagonal_factor, factor)
         # Damping follows stiffness in ratio, as in the original (c scales with k).
-        base_c = self.c * base_k / self.k
-        return base_k * factor, base_c * factor
+        base_c = self.c * (base_k / self.k)  # the ratio first: c * k alone can overflow
+        k, c = base_k * factor, base_c * factor
+        for name, v in (("k", k), ("c", c)):
+            if not np.isfinite(v).all():
+                raise ParameterError(name, getattr(self, name), "is too large for this mesh")
+        return k, c
 
     @property
     def strain_dependent(self) -> bool:

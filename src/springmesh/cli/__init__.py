@@ -5,7 +5,9 @@ in ``options``.
 """
 
 import sys
+import warnings
 
+import numpy as np
 import typer
 
 from springmesh.errors import SpringmeshError
@@ -32,7 +34,11 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
     args = sys.argv[1:] if argv is None else list(argv)
     try:
-        rv = app(args=args or ["--help"], standalone_mode=False, prog_name="springmesh")
+        # numpy's floating-point warnings are not the user's concern: what goes wrong numerically
+        # is caught and said by springmesh itself (guards, diagnostics), in one line.
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            rv = app(args=args or ["--help"], standalone_mode=False, prog_name="springmesh")
         return rv if isinstance(rv, int) else 0
     except SpringmeshError as e:
         typer.echo(f"springmesh: error: {e}", err=True)
