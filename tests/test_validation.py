@@ -14,6 +14,7 @@ import springmesh as sm
 from springmesh import topology as tp
 from springmesh.cli import main
 from springmesh.errors import ParameterError
+from springmesh.scene import Box, Ground, Scene, Sphere
 
 # The longer campaign: SPRINGMESH_FUZZ_EXAMPLES=10000 (docs/validation.md).
 _CAMPAIGN = settings(max_examples=int(os.environ.get("SPRINGMESH_FUZZ_EXAMPLES", "100")))
@@ -331,3 +332,20 @@ def test_cli_property_exit_0_with_standard_json_or_one_line_exit_2(command, opti
         assert code == 2, (args, err.getvalue())
         lines = err.getvalue().strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("springmesh: error:"), (args, lines)
+
+
+@pytest.mark.parametrize(
+    "make, needle",
+    [(lambda: tp.grid(cells=5), "cells"), (lambda: tp.grid(cells="55"), "cells"),
+     (lambda: Scene(tp.grid((2, 2)), material="mat"), "material"),
+     (lambda: Scene("grid", sm.Material()), "topology"),
+     (lambda: Ground(height=float("nan")), "height"),
+     (lambda: Ground(friction=-5), "friction"),
+     (lambda: Scene(tp.grid((2, 2)), pins=np.array([0.5, 1.7])), "pins"),
+     (lambda: Box(edge="1"), "edge"), (lambda: Box(edge=(1, 2)), "edge"),
+     (lambda: Box(mass=True), "mass"), (lambda: Sphere(radius="0.5"), "radius"),
+     (lambda: Box(bounciness=2), "bounciness"), (lambda: Box(name=3), "name")],
+)  # fmt: skip
+def test_scene_parts_refuse_what_would_fail_later(make, needle):
+    with pytest.raises(ParameterError, match=needle):
+        make()

@@ -91,8 +91,7 @@ def stability_hint(scene: Scene) -> str:
     c_max = float(c.max(initial=scene.material.c))
     damp_dt = scene.dt * c_max / m
     hint = (
-        f"dt*sqrt(k_max/m) = {omega_dt:.3g} (dt={scene.dt:g} s, k_max={k_max:.3g} N/m, "
-        f"m={m:g} kg)"
+        f"dt*sqrt(k_max/m) = {omega_dt:.3g} (dt={scene.dt:g} s, k_max={k_max:.3g} N/m, m={m:g} kg)"
     )
     if damp_dt > 1e3:  # far past what a step's implicit damping still resolves
         hint += f" and dt*c_max/m = {damp_dt:.3g} (c_max={c_max:.3g} N s/m)"

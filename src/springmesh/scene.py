@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from springmesh.errors import ParameterError, check_positive
+from springmesh.errors import ParameterError, check_positive, check_real
 from springmesh.material import Material
 from springmesh.topology import Topology
 
@@ -18,11 +18,20 @@ GRAVITY = 9.81  # m/s^2, as in the original project
 DT = 0.01  # s, the paper's fixed step
 
 
+def _check_name(name: object) -> None:
+    if not isinstance(name, str) or not name:
+        raise ParameterError("name", name, "must be a non-empty text")
+
+
 def _check_body(o) -> None:
-    """Shared checks of a rigid object: mass, material, pose (normalised in place)."""
-    check_positive("mass", o.mass)
-    check_positive("friction", o.friction, allow_zero=True)
-    check_positive("bounciness", o.bounciness, allow_zero=True)
+    """Shared checks of a rigid object: mass, material, pose (normalised in place); its
+    numbers stored as floats."""
+    for field in ("mass", "friction", "bounciness"):
+        v = check_positive(field, getattr(o, field), allow_zero=field != "mass")
+        object.__setattr__(o, field, v)
+    if o.bounciness > 1:
+        raise ParameterError("bounciness", o.bounciness, "must be in [0, 1]")
+    _check_name(o.name)
     pos, q = _pose(o.position, o.quaternion)
     object.__setattr__(o, "position", pos)
     object.__setattr__(o, "quaternion", q)
@@ -36,7 +45,9 @@ def _pose(position: Sequence[float] | None, quat: Sequence[float]) -> tuple:
     q = np.asarray(quat, dtype=float)
     if q.shape != (4,) or not np.isfinite(q).all() or np.linalg.norm(q) == 0:
         raise ParameterError("quaternion", quat, "must be four finite numbers (w, x, y, z)")
-    return (None if position is None else tuple(map(float, position))), tuple(q / np.linalg.norm(q))
+    return (None if position is None else tuple(map(float, position))), tuple(
+        float(x) for x in q / np.linalg.norm(q)
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,12 +63,14 @@ class Box:
     name: str = "box"
 
     def __post_init__(self) -> None:
-        e = np.broadcast_to(np.asarray(self.edge, dtype=float), (3,))
-        for v in e:
-            check_positive("edge", v)
-        object.__setattr__(
-            self, "edge", tuple(map(float, e)) if np.ndim(self.edge) else float(e[0])
-        )
+        raw = self.edge
+        if isinstance(raw, (list, tuple, np.ndarray)):
+            if len(raw) != 3:
+                raise ParameterError("edge", raw, "must be one length or three [m]")
+            edge: float | tuple[float, ...] = tuple(check_positive("edge", v) for v in raw)
+        else:
+            edge = check_positive("edge", raw)
+        object.__setattr__(self, "edge", edge)
         _check_body(self)
 
     @property
@@ -82,7 +95,7 @@ class Sphere:
     name: str = "sphere"
 
     def __post_init__(self) -> None:
-        check_positive("radius", self.radius)
+        object.__setattr__(self, "radius", check_positive("radius", self.radius))
         _check_body(self)
 
     @property
@@ -97,6 +110,13 @@ class Ground:
     height: float = -1.0
     friction: float = 0.6
     name: str = "ground"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "height", check_real("height", self.height))
+        object.__setattr__(
+            self, "friction", check_positive("friction", self.friction, allow_zero=True)
+        )
+        _check_name(self.name)
 
 
 RigidObject = Box | Sphere
@@ -116,9 +136,15 @@ class Scene:
     drop_gap: float = 0.01  # clearance between a placed object and the node spheres [m]
 
     def __post_init__(self) -> None:
-        check_positive("dt", self.dt)
-        check_positive("gravity", self.gravity, allow_zero=True)
-        check_positive("drop_gap", self.drop_gap, allow_zero=True)
+        if not isinstance(self.topology, Topology):
+            raise ParameterError("topology", type(self.topology).__name__, "must be a Topology")
+        if not isinstance(self.material, Material):
+            raise ParameterError("material", self.material, "must be a Material")
+        if self.ground is not None and not isinstance(self.ground, Ground):
+            raise ParameterError("ground", self.ground, "must be a Ground or None")
+        for name in ("dt", "gravity", "drop_gap"):
+            v = check_positive(name, getattr(self, name), allow_zero=name != "dt")
+            object.__setattr__(self, name, v)
         object.__setattr__(self, "objects", tuple(self.objects))
         for o in self.objects:
             if not isinstance(o, (Box, Sphere)):
@@ -126,6 +152,10 @@ class Scene:
         if self.pins is not None:
             pins = np.asarray(self.pins)
             if pins.dtype != bool:  # indices
+                if pins.size and (pins.dtype.kind not in "iu"):
+                    whole = pins.dtype.kind == "f" and np.isfinite(pins).all()
+                    if not (whole and (pins == np.round(pins)).all()):
+                        raise ParameterError("pins", pins.tolist()[:5], "must be node indices")
                 mask = np.zeros(self.topology.n_nodes, bool)
                 idx = pins.astype(np.int64).ravel()
                 if idx.size and (idx.min() < 0 or idx.max() >= self.topology.n_nodes):

@@ -75,14 +75,14 @@ def resolve_cells(
     ``cells`` alone uses S = 1 m. Sizes must be whole multiples of the spacing.
     """
     if cells is not None:
-        if len(cells) != 2:
+        if isinstance(cells, (str, bytes)) or not hasattr(cells, "__len__") or len(cells) != 2:
             raise ParameterError("cells", cells, "must be two integers (x, y)")
         try:
             nx, ny = (check_int("cells", c, 1) for c in cells)
         except ParameterError:
             raise ParameterError("cells", tuple(cells), "must be two integers >= 1") from None
     if size is not None:
-        if len(size) != 2:
+        if isinstance(size, (str, bytes)) or not hasattr(size, "__len__") or len(size) != 2:
             raise ParameterError("size", size, "must be two lengths (B, H) in metres")
         b, h = (check_positive("size", v) for v in size)
     if spacing is not None:
