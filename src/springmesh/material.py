@@ -141,8 +141,9 @@ class Material:
         if self.diagonal_factor is not None:
             factor = np.where(kinds == LinkKind.DIAGONAL, self.diagonal_factor, factor)
         # Damping follows stiffness in ratio, as in the original (c scales with k).
-        base_c = self.c * (base_k / self.k)  # the ratio first: c * k alone can overflow
-        k, c = base_k * factor, base_c * factor
+        with np.errstate(over="ignore"):  # an overflow is refused by name just below
+            base_c = self.c * (base_k / self.k)  # the ratio first: c * k alone can overflow
+            k, c = base_k * factor, base_c * factor
         for name, v in (("k", k), ("c", c)):
             if not np.isfinite(v).all():
                 raise ParameterError(name, getattr(self, name), "is too large for this mesh")
