@@ -94,7 +94,7 @@ def export(
     objects = (Box(edge=cube_edge, mass=cube_mass, name="cube"),) if cube_mass > 0 else ()
     floor = Ground(height=ground) if ground is not None else None
     scene = Scene(top, Material().replace(**material), objects, ground=floor)
-    io.atomic_write_text(out, mjcf.scene_xml(scene, opts.solver_settings()))
+    io.atomic_write_text(out, mjcf.scene_xml(scene, opts))
     built = len(mjcf.built_links(scene))
     emit({"out": str(out), "nodes": top.n_nodes, "links": built}, as_json)
 

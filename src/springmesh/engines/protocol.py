@@ -53,6 +53,19 @@ class EngineOptions:
         return dataclasses.asdict(self)
 
 
+@dataclasses.dataclass(frozen=True)
+class StepDiagnostics:
+    """What an engine that steps with a fixed method can say about how far to trust its
+    answer (a simulation's optional ``diagnostics``; experiments add ``warnings`` to a run's
+    reason). ``stiffness``: h*sqrt(k_max/m) of the stiffest link at the engine's own step."""
+
+    stiffness: float
+    warnings: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"stiffness": self.stiffness, "warnings": list(self.warnings)}
+
+
 @runtime_checkable
 class Simulation(Protocol):
     """A running simulation of one scene."""
@@ -165,6 +178,15 @@ def distribution_version(package: str) -> str:
         return version(package)
     except PackageNotFoundError:  # pragma: no cover - only without the package
         return "not installed"
+
+
+def bouncing_part(scene: Scene) -> str | None:
+    """What in ``scene`` bounces ("the material" or "object 'name'"), or None: for engines
+    whose contacts are inelastic, to refuse by name."""
+    if scene.material.bounciness > 0:
+        return "the material"
+    bouncy = [o.name for o in scene.objects if o.bounciness > 0]
+    return f"object {bouncy[0]!r}" if bouncy else None
 
 
 # -- the arguments every engine checks the same way ------------------------------------------

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from springmesh.engines.protocol import EngineOptions, distribution_version
+from springmesh.engines.protocol import EngineOptions, bouncing_part, distribution_version
 from springmesh.errors import UnsupportedSceneError, check_int, check_positive
 from springmesh.scene import Scene
 
@@ -63,10 +63,8 @@ def settings(options: Options) -> str:
 
 def check_scene(scene: Scene, options: Options) -> None:
     """Refuse, by name, what msd does not realise (yet)."""
-    mat = scene.material
-    bouncy = [o.name for o in scene.objects if o.bounciness > 0]
-    if mat.bounciness > 0 or bouncy:
-        what = "the material" if mat.bounciness > 0 else f"object {bouncy[0]!r}"
+    what = bouncing_part(scene)
+    if what is not None:
         raise UnsupportedSceneError(f"msd's contacts are inelastic: bounciness of {what} must be 0")
 
 

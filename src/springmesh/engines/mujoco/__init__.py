@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from springmesh.engines.protocol import EngineOptions, distribution_version
+from springmesh.engines.protocol import EngineOptions, bouncing_part, distribution_version
 from springmesh.errors import (
     ParameterError,
     UnsupportedSceneError,
@@ -78,11 +78,6 @@ class Options(EngineOptions):
                 "contact_impedance", self.contact_impedance, "must be in (0, 1) (solimp's dmax)"
             )
 
-    def solver_settings(self):
-        from springmesh.engines.mujoco.mjcf import Solver
-
-        return Solver(**self.to_dict())
-
 
 def version() -> str:
     return distribution_version(PACKAGE)
@@ -99,10 +94,8 @@ def settings(options: Options) -> str:
 
 def check_scene(scene: Scene, options: Options) -> None:
     """Refuse, by name, what the MuJoCo realization cannot do."""
-    mat = scene.material
-    bouncy = [o.name for o in scene.objects if o.bounciness > 0]
-    if mat.bounciness > 0 or bouncy:
-        what = "the material" if mat.bounciness > 0 else f"object {bouncy[0]!r}"
+    what = bouncing_part(scene)
+    if what is not None:
         raise UnsupportedSceneError(
             f"mujoco's contacts have no restitution coefficient: bounciness of {what} must be 0"
         )

@@ -31,12 +31,12 @@ The realization (see docs/mujoco.md):
 
 from __future__ import annotations
 
-import dataclasses
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
 from springmesh import links
+from springmesh.engines.mujoco import Options
 from springmesh.scene import Box, RigidObject, Scene, Sphere
 
 NODE_CONTACT = 'contype="1" conaffinity="2"'
@@ -45,33 +45,14 @@ OTHER_CONTACT = 'contype="3" conaffinity="3"'
 HINGES = (("x", "1 0 0"), ("z", "0 0 1"), ("y", "0 1 0"))  # a rotating node's, in order
 
 
-@dataclasses.dataclass(frozen=True)
-class Solver:
-    """MuJoCo's <option> settings the engine chose (see the engine's Options)."""
-
-    integrator: str = "implicitfast"
-    substeps: int = 1  # MuJoCo steps per scene step: its timestep is dt / substeps
-    solver: str = "Newton"
-    iterations: int = 100
-    tolerance: float = 1e-8
-    cone: str = "pyramidal"
-    noslip_iterations: int = 0
-    noslip_tolerance: float = 1e-6
-    impratio: float = 1.0  # frictional to normal impedance (elliptic cones): > 1 creeps less
-    contact_timeconst: float | None = None  # None: 2 dt, the stiffest MuJoCo keeps stable
-    contact_dampratio: float = 1.0
-    contact_impedance: float = 0.95  # solimp's dmax (and d0 = min(0.9, dmax)): MuJoCo's 0.95
-
-
-def contact_params(s: Solver, dt: float) -> tuple[list[float], list[float]]:
+def contact_params(s: Options) -> tuple[list[float], list[float]]:
     """Every contact's solref and solimp, as MuJoCo reads them."""
-    tc = 2 * dt if s.contact_timeconst is None else s.contact_timeconst
     d = s.contact_impedance
-    return [tc, s.contact_dampratio], [min(0.9, d), d, 0.001, 0.5, 2.0]
+    return [s.contact_timeconst, s.contact_dampratio], [min(0.9, d), d, 0.001, 0.5, 2.0]
 
 
-def contact_xml(s: Solver, dt: float) -> str:
-    solref, solimp = contact_params(s, dt)
+def contact_xml(s: Options) -> str:
+    solref, solimp = contact_params(s)
     return f'solref="{_v(solref)}" solimp="{_v(solimp)}"'
 
 
@@ -114,7 +95,7 @@ def object_xml(k: int, o: RigidObject, position: np.ndarray, contact: str) -> st
 
 def scene_xml(
     scene: Scene,
-    solver: Solver | None = None,
+    options: Options | None = None,
     *,
     model_name: str = "springmesh",
     with_objects: bool = True,
@@ -123,11 +104,11 @@ def scene_xml(
 ) -> str:
     """The scene as a standalone MJCF model (text); without <option> (``with_option``) it
     takes its host model's when attached."""
-    s = solver or Solver()
+    s = options or Options()
     top, mat = scene.topology, scene.material
     fixed = scene.fixed
     dt = scene.dt
-    contact = contact_xml(s, dt)
+    contact = contact_xml(s)
     radius = mat.radius(top)
     m = mat.node_mass
     inertia = 0.4 * m * radius * radius
@@ -255,7 +236,7 @@ def attach(
     position=(0.0, 0.0, 0.0),
     quaternion=(1.0, 0.0, 0.0, 0.0),
     prefix: str = "material/",
-    solver: Solver | None = None,
+    options: Options | None = None,
 ):
     """Put the material of ``scene`` into an existing model: ``spec`` (a ``mujoco.MjSpec``,
     e.g. ``MjSpec.from_file("robot.xml")``) gets its nodes, links and objects at ``position``
@@ -265,7 +246,7 @@ def attach(
     import mujoco
 
     child = mujoco.MjSpec.from_string(
-        scene_xml(scene, solver, with_ground=False, with_option=False)
+        scene_xml(scene, options, with_ground=False, with_option=False)
     )
     frame = spec.worldbody.add_frame(pos=list(position), quat=list(quaternion))
     spec.attach(child, frame=frame, prefix=prefix)

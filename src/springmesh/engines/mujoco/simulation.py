@@ -15,7 +15,6 @@ which keeps the state of everything already there.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import mujoco
@@ -26,6 +25,7 @@ from springmesh import links
 from springmesh.engines.mujoco import Options, mjcf
 from springmesh.engines.protocol import (
     State,
+    StepDiagnostics,
     check_node_forces,
     check_pad,
     check_pin_edit,
@@ -52,17 +52,6 @@ def _quiet() -> None:
     """MuJoCo prints its warnings; springmesh reads them from the data instead (the CLI's
     errors are one line)."""
     mujoco.set_mju_user_warning(lambda msg: None)
-
-
-@dataclasses.dataclass(frozen=True)
-class MujocoDiagnostics:
-    """What the MuJoCo realization can say about how far to trust its answer."""
-
-    stiffness: float  # h*sqrt(k_max/m) of the stiffest link at MuJoCo's step h
-    warnings: tuple[str, ...]
-
-    def to_dict(self) -> dict:
-        return {"stiffness": self.stiffness, "warnings": list(self.warnings)}
 
 
 class MujocoSimulation:
@@ -93,7 +82,7 @@ class MujocoSimulation:
         if mat.joint == "spring" and mat.spring_model == "unity":
             lo, hi = links.spring_range(mat)
             self._band = (lo if lo > 0 else -1.0, hi)
-        xml = mjcf.scene_xml(scene, self.options.solver_settings())
+        xml = mjcf.scene_xml(scene, self.options)
         self.spec = mujoco.MjSpec.from_string(xml)
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
@@ -350,7 +339,7 @@ class MujocoSimulation:
         return self._forces.copy()
 
     @property
-    def diagnostics(self) -> MujocoDiagnostics:
+    def diagnostics(self) -> StepDiagnostics:
         """How far to trust the answer: the stiffest link against MuJoCo's explicit springs
         at its step, and rotating nodes near their hinges' lock (checked when asked)."""
         from springmesh.rest import stiffest_link
@@ -380,7 +369,7 @@ class MujocoSimulation:
                     f"a node has turned {np.degrees(middle):.0f} deg about its middle hinge: "
                     "near 90 deg its hinges lock and its angular drive is no longer the law's"
                 )
-        return MujocoDiagnostics(stiffness, tuple(warnings))
+        return StepDiagnostics(stiffness, tuple(warnings))
 
     def _turning_stiffness(self, h: float) -> float:
         """h*sqrt(K/I) of the stiffest rotating node: a Configurable Joint's anchor sits on its
@@ -410,8 +399,7 @@ class MujocoSimulation:
         above the mesh and the objects as they are now); ``scene`` stays as it was built."""
         at = drop_position(self, obj, position)
         k = len(self.objects)
-        s = self.options.solver_settings()
-        xml = mjcf.object_xml(k, obj, at, mjcf.contact_xml(s, self.scene.dt))
+        xml = mjcf.object_xml(k, obj, at, mjcf.contact_xml(self.options))
         part = mujoco.MjSpec.from_string(f"<mujoco><worldbody>{xml}</worldbody></mujoco>")
         frame = self.spec.worldbody.add_frame()
         frame.attach_body(part.body(f"object_{k}"), "", "")
@@ -455,8 +443,7 @@ class MujocoSimulation:
         h = check_pad(half_size, friction)
         at, q = check_point("position", position), check_quaternion(quaternion)
         i = len(self._pads)
-        s = self.options.solver_settings()
-        solref, solimp = mjcf.contact_params(s, self.scene.dt)
+        solref, solimp = mjcf.contact_params(self.options)
         body = self.spec.worldbody.add_body(name=f"pad_{i}", pos=at, quat=q, gravcomp=1.0)
         body.add_freejoint(name=f"pad_{i}")
         body.add_geom(

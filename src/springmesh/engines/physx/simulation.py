@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import warnings
 
@@ -23,6 +22,7 @@ from springmesh import links
 from springmesh.engines.physx import PROFILES, Options
 from springmesh.engines.protocol import (
     State,
+    StepDiagnostics,
     check_node_forces,
     check_pad,
     check_pin_edit,
@@ -47,17 +47,6 @@ _ZERO3 = np.zeros(3)
 
 def _sphere_inertia(m: float, r: float) -> list[float]:
     return [0.4 * m * r * r] * 3
-
-
-@dataclasses.dataclass(frozen=True)
-class PhysxDiagnostics:
-    """What the PhysX realization can say about how far to trust its answer."""
-
-    stiffness: float  # dt*sqrt(k_max/m) of the stiffest link
-    warnings: tuple[str, ...]
-
-    def to_dict(self) -> dict:
-        return {"stiffness": self.stiffness, "warnings": list(self.warnings)}
 
 
 class PhysxSimulation:
@@ -401,7 +390,7 @@ class PhysxSimulation:
         return forces, touched
 
     @functools.cached_property
-    def diagnostics(self) -> PhysxDiagnostics:
+    def diagnostics(self) -> StepDiagnostics:
         """Whether the links are stiffer than PhysX's constraints deliver at this step."""
         from springmesh.rest import stiffest_link
 
@@ -413,7 +402,7 @@ class PhysxSimulation:
                 f"PhysX under-delivers links this stiff (dt*sqrt(k_max/m) = {stiffness:.3g} "
                 "> 1): its deflections come out too large; the msd engine solves them",
             )
-        return PhysxDiagnostics(stiffness, warnings)
+        return StepDiagnostics(stiffness, warnings)
 
     @functools.cached_property
     def _node_index(self) -> dict[int, int]:
