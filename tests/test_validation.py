@@ -349,3 +349,43 @@ def test_cli_property_exit_0_with_standard_json_or_one_line_exit_2(command, opti
 def test_scene_parts_refuse_what_would_fail_later(make, needle):
     with pytest.raises(ParameterError, match=needle):
         make()
+
+
+_SIM_OPTION = st.one_of(
+    st.tuples(st.just("--cells"), st.integers(-1, 4).map(str), st.integers(-1, 4).map(str)),
+    st.tuples(st.sampled_from(["--k", "--c", "--node-mass", "--radius", "--friction",
+                               "--cube-mass", "--cube-edge", "--max-time", "--rest-speed",
+                               "--hold"]), _NUM),
+    st.tuples(st.sampled_from(["--joint", "--spring-model", "--fixed", "--engine"]),
+              st.sampled_from(["spring", "configurable", "unity", "axial", "perimeter", "none",
+                               "edge-xmin", "physx", "msd", "mujoco", "havok", ""])),
+    st.tuples(st.just("--material"), st.sampled_from(
+        ["k=5", 'c="2"', "tolerance=-1", "layer_increment=1", "break_force=1e-9", "nope=1",
+         "node_gravity=true", "node_gravity=2", "friction=null", "k"])),
+    st.tuples(st.just("--engine-option"), st.sampled_from(
+        ["profile=accurate", "profile=fast", "substeps=0", "tolerance=1e-5", "x=1"])),
+)  # fmt: skip
+
+
+@_CAMPAIGN
+@given(st.lists(_SIM_OPTION, max_size=4), st.sampled_from(["x.json", "x.stl", "", "d/x.obj"]))
+def test_simulate_property_exit_0_with_standard_json_or_one_line_exit_2(options, out):
+    import contextlib
+    import io as stdio
+    import json
+    import tempfile
+
+    args = ["simulate", "grid", "--cells", "2", "2", "--max-time", "0.2"]
+    args += [x for o in options for x in o]
+    with tempfile.TemporaryDirectory() as tmp:
+        if out:
+            args += ["--out", os.path.join(tmp, out)]
+        stdout, stderr = stdio.StringIO(), stdio.StringIO()
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            code = main([*args, "--json"])
+    if code == 0:
+        json.loads(stdout.getvalue(), parse_constant=lambda c: pytest.fail(f"not JSON: {c}"))
+    else:
+        assert code == 2, (args, stderr.getvalue())
+        lines = stderr.getvalue().strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("springmesh: error:"), (args, lines)
