@@ -4,13 +4,16 @@ State comes out of ``qpos``/``qvel`` as numpy arrays in topology order (MuJoCo's
 positions after ``mj_step`` are those of the step's start). What MuJoCo has no element for
 is done here, vectorised over the model's arrays between steps:
 
-- run-time pins: the node's joints get a huge armature (an immovable body to the contact
-  solver and the implicit dampers) and its coordinates are written back after each step;
+- Unity's dead band: a tendon damps everywhere, the law only where the spring acts, so the
+  dampers are switched per substep from the tendons' lengths;
+- run-time pins and kinematic pads: a huge armature (immovable to the contact solver and
+  the implicit dampers), driven each substep by the velocity that takes them to their
+  target and put exactly there after it (a mocap body has no velocity: it pushes nothing);
 - tearing and strain-dependent links: the tendons' stiffness and damping arrays;
 - a blow-up: MuJoCo resets its data on a non-finite acceleration, so the reset is caught
   and the state reads NaN from then on (the guard above the engines names the cause).
-Run-time objects and kinematic pads (mocap bodies) are added to the spec and recompiled,
-which keeps the state of everything already there.
+Run-time objects and pads are added to the spec and recompiled, which keeps the state of
+everything already there.
 """
 
 from __future__ import annotations
