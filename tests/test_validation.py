@@ -389,3 +389,48 @@ def test_simulate_property_exit_0_with_standard_json_or_one_line_exit_2(options,
         assert code == 2, (args, stderr.getvalue())
         lines = stderr.getvalue().strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("springmesh: error:"), (args, lines)
+
+
+def _topology_bytes(suffix: str) -> bytes:
+    import tempfile
+
+    from springmesh import io
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, f"t{suffix}")
+        io.export(tp.multilayer((2, 1), layers=2), path)
+        with open(path, "rb") as f:
+            return f.read()
+
+
+_GOOD = {suffix: _topology_bytes(suffix) for suffix in (".json", ".npz")}
+
+
+@_CAMPAIGN
+@given(
+    st.sampled_from([".json", ".npz"]),
+    st.lists(st.tuples(st.floats(0, 1), st.integers(0, 255)), max_size=6),
+    st.floats(0, 1),
+)
+def test_loader_property_a_damaged_file_is_a_valid_topology_or_one_clear_error(suffix, flips, keep):
+    import tempfile
+
+    from springmesh import io
+
+    data = bytearray(_GOOD[suffix])
+    for where, byte in flips:  # overwrite bytes, then maybe cut the file short
+        data[min(int(where * len(data)), len(data) - 1)] = byte
+    data = data[: max(1, int(len(data) * (0.5 + keep / 2)))] if keep < 0.9 else data
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, f"t{suffix}")
+        with open(path, "wb") as f:
+            f.write(bytes(data))
+        try:
+            top = io.load(path)
+        except ParameterError as e:
+            assert path in str(e) and "\n" not in str(e)
+            return
+    # Accepted: then it is a topology every part of springmesh can use.
+    assert np.isfinite(top.positions).all()
+    assert top.links.size == 0 or top.links.max() < top.n_nodes
+    assert (top.rest_length > 0).all()
