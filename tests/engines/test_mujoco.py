@@ -146,17 +146,21 @@ def test_stiff_links_are_flagged_and_bounciness_refused():
         engines.build(Scene(sm.grid((2, 2)), sm.Material(bounciness=0.5)), "mujoco")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: pinched between the pads the corner node is squeezed out (docs/mujoco.md)",
-)
-def test_grasp_lifts_the_corner():
+def test_grasp_lifts_the_corner_by_friction():
+    # Under the engine's GRASP_OPTIONS (8 substeps, stiffer contacts, a noslip pass): at its
+    # defaults the cloth's rotating nodes blow up, and MuJoCo's default contacts creep.
+    from springmesh.engines.mujoco import GRASP_OPTIONS
     from springmesh.gripper import preset
-    from springmesh.gripper.script import start_grasp
+    from springmesh.gripper.script import grasp_options, start_grasp
 
-    result = start_grasp(preset("robotiq-2f85"), 0.1, engine="mujoco").run()
+    assert grasp_options("mujoco") == GRASP_OPTIONS and grasp_options("physx") == {}
+    assert grasp_options("mujoco", {"substeps": 16})["substeps"] == 16  # the user's win
+    run = start_grasp(preset("robotiq-2f85"), 0.1, engine="mujoco")
+    assert run.sim.options.substeps == GRASP_OPTIONS["substeps"]
+    result = run.run()
     assert result.lift_achieved >= 0.9 * result.lift_commanded, result
     assert result.slip < 0.01, result  # lifted by the pads, not thrown up
+    assert result.released
 
 
 @pytest.mark.parametrize("theta", [(0.0, 0.0, 0.0), (0.02, -0.01, 0.03), (0.0, 0.05, 0.0)])

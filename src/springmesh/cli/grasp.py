@@ -39,6 +39,7 @@ def grasp(
     import json
 
     from springmesh.gripper import cloth_scene, preset, start_grasp
+    from springmesh.gripper.script import grasp_options
     from springmesh.io import atomic_write_text
 
     spec = preset(gripper)
@@ -49,7 +50,7 @@ def grasp(
         check_writable(video, (".mp4",), "video")
     if out is not None:
         check_writable(out, (".json",))
-    opts = checked_engine_options(engine, engine_opts)
+    opts = checked_engine_options(engine, grasp_options(engine, engine_opts))
     run = start_grasp(spec, lift, finger_speed, engine, opts, scene=cloth_scene(cells, size, k=k))
     if video is None:
         result = run.run()

@@ -252,6 +252,14 @@ class GraspRun:
         )
 
 
+def grasp_options(engine: str, options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The options a grasp runs ``engine`` with: the engine's ``GRASP_OPTIONS`` (what it
+    needs to hold a cloth by friction, where its defaults do not), under ``options``."""
+    from springmesh.engines import engine_module
+
+    return {**getattr(engine_module(engine), "GRASP_OPTIONS", {}), **(options or {})}
+
+
 def start_grasp(
     spec: GripperSpec,
     lift: float = 0.10,
@@ -262,8 +270,11 @@ def start_grasp(
     settle_steps: int = 30,
 ) -> GraspRun:
     """The demo on an engine: the cloth (``scene``, default :func:`cloth_scene`) settled on
-    the ground for ``settle_steps``, then the scripted grasp ready to step."""
-    sim = build(scene or cloth_scene(), engine, options)
+    the ground for ``settle_steps``, then the scripted grasp ready to step. ``options``
+    None: the engine's ``GRASP_OPTIONS`` where it has them (see :func:`grasp_options`)."""
+    sim = build(
+        scene or cloth_scene(), engine, grasp_options(engine) if options is None else options
+    )
     if not isinstance(sim, KinematicBodies):  # refused before the cloth is stepped
         GraspRun(sim, spec, lift=lift)
     sim.step(settle_steps)

@@ -23,6 +23,13 @@ SUMMARY = "MuJoCo: nodes as bodies on slide (and hinge) joints, links as spatial
 PACKAGE = "mujoco"
 CAPABILITIES = ("runtime-edits", "kinematic-bodies", "tearing")
 
+# The options under which the scripted grasp holds the cloth (the grasp uses them unless told
+# otherwise): at the defaults the cloth's rotating nodes (1 cm colliders on 5 cm) are too stiff
+# against their anchors for 4 substeps and blew up; at 8, MuJoCo's default contacts
+# (time constant 0.02 s) let the corner creep out of the pads. Measured with these: lift 0.961
+# of the command and 4.3 mm of slip on every preset.
+GRASP_OPTIONS = {"substeps": 8, "contact_timeconst": 0.005, "noslip_iterations": 20}
+
 INTEGRATORS = ("implicitfast", "implicit", "Euler", "RK4")
 SOLVERS = ("Newton", "CG", "PGS")
 CONES = ("pyramidal", "elliptic")

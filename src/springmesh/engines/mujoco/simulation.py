@@ -246,8 +246,9 @@ class MujocoSimulation:
             q, v = self._q_pad[i], self._v_pad[i]
             at = start[i][:3] + frac * (target[:3] - start[i][:3])
             turn = slerp(start[i][3:], target[3:], frac)
-            if hold:
-                qpos[q : q + 3], qpos[q + 3 : q + 7], qvel[v : v + 6] = at, turn, 0.0
+            if hold:  # the armature keeps it on course; only the step's end is put exact
+                if frac == 1.0:
+                    qpos[q : q + 3], qpos[q + 3 : q + 7] = at, turn
                 continue
             qvel[v : v + 3] = (at - qpos[q : q + 3]) / h
             now = Rotation.from_quat(qpos[q + 3 : q + 7], scalar_first=True)
