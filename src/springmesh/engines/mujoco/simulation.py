@@ -238,8 +238,10 @@ class MujocoSimulation:
     def _drive_kinematics(self, start: list[np.ndarray], frac: float, hold: bool = False) -> None:
         """The pinned nodes and kinematic boxes, ``frac`` of the way through a step: before a
         substep (``hold`` False) the velocities that take them to where they must be after it
-        (zero for one held still), so contacts and dampers see them move; after it (``hold``)
-        put exactly there, at rest."""
+        (zero for one held still), so contacts and dampers see them move. After it (``hold``)
+        a pinned node is put exactly there, at rest; a box only at the step's end, and it
+        keeps its velocity (zeroed after every substep, a held cloth crept out of the pads:
+        lift 0.895 against 0.961)."""
         qpos, qvel = self.data.qpos, self.data.qvel
         h = self.model.opt.timestep
         for i, target in enumerate(self._pads):
