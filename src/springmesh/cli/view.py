@@ -107,7 +107,10 @@ def view(
     if not is_loopback(host):
         typer.echo(f"springmesh: warning: serving on {host}: reachable from the network", err=True)
     if grasp is not None:
+        from springmesh.gripper.script import grasp_options
+
         preset(grasp)  # refused before the server starts
+        engine_opts = grasp_options(engine, engine_opts)  # what the engine needs to hold it
     config = ViewerConfig(
         kind=str(kind), cells=cells, size=size, spacing=spacing, layers=layers,
         material=DEFAULT_MATERIAL.replace(**material), cube_mass=cube_mass, cube_edge=cube_edge,
