@@ -77,6 +77,8 @@ class MujocoSimulation:
         self._drag: dict[int, np.ndarray] = {}  # node -> where it is to be after the next step
         self._broken = np.zeros(top.n_links, bool)
         self._built = mjcf.built_links(scene)
+        self._is_built = np.zeros(top.n_links, bool)  # False: two fixed nodes, no tendon
+        self._is_built[self._built] = True
         self._rotating = mjcf.rotating(scene)
         self._k0, self._c0 = mat.link_coefficients(top)
         # Unity's Spring Joint: the range [lo, hi] in which neither spring nor damper acts
@@ -102,14 +104,14 @@ class MujocoSimulation:
         self._node_body = body
         self._free = ~self.scene.fixed
         jnt = m.body_jntadr[body[self._free]]
-        self._q_trans = m.jnt_qposadr[jnt][:, None] + np.arange(3)  # (F, 3) slide qpos
-        self._v_trans = m.jnt_dofadr[jnt][:, None] + np.arange(3)
         self._node_origin = m.body_pos[body].copy()
-        per = 6 if self._rotating else 3
+        per = 6 if self._rotating else 3  # 3 slides, then a rotating node's 3 hinges
         self._q_node = np.full((n, per), -1)  # every joint coordinate of a node
         self._q_node[self._free] = m.jnt_qposadr[jnt][:, None] + np.arange(per)
         self._v_node = np.full((n, per), -1)
         self._v_node[self._free] = m.jnt_dofadr[jnt][:, None] + np.arange(per)
+        self._q_trans = self._q_node[self._free, :3]  # (F, 3) the free nodes' slides
+        self._v_trans = self._v_node[self._free, :3]
         k = len(self.objects)
         obj_body = np.array([m.body(f"object_{i}").id for i in range(k)], dtype=int)
         self._obj_body = obj_body
@@ -129,9 +131,10 @@ class MujocoSimulation:
         # Tendons of each built link, in the order mjcf writes them.
         b = len(self._built)
         self._ten_link = np.arange(b)  # the link's own tendon (spring or linear drive)
-        self._ten_limit = (
-            np.arange(b, 2 * b) if self.scene.material.joint == "configurable" else None
-        )
+        configurable = self.scene.material.joint == "configurable"
+        self._ten_limit = np.arange(b, 2 * b) if configurable else None
+        # A rotating Configurable Joint's three hinge-angle tendons, after the limits.
+        self._ten_angular = 2 * b + np.arange(3 * b) if configurable and self._rotating else None
         self._apply_model_edits()
 
     def _apply_model_edits(self) -> None:
@@ -162,12 +165,10 @@ class MujocoSimulation:
         m.tendon_damping[self._ten_link] = self._damping
         if self._ten_limit is not None:
             m.tendon_stiffness[self._ten_limit] = mat.limit_factor * k * alive
-            if self._rotating:
-                ks, cs = mat.angular_coefficients(self.scene.topology)
-                b = len(self._built)
-                rot = 2 * b + np.arange(3 * b)
-                m.tendon_stiffness[rot] = ks * np.repeat(alive, 3)
-                m.tendon_damping[rot] = cs * np.repeat(alive, 3)
+        if self._ten_angular is not None:
+            ks, cs = mat.angular_coefficients(self.scene.topology)
+            m.tendon_stiffness[self._ten_angular] = ks * np.repeat(alive, 3)
+            m.tendon_damping[self._ten_angular] = cs * np.repeat(alive, 3)
 
     # -- the protocol -------------------------------------------------------------------------
     @property
@@ -270,8 +271,7 @@ class MujocoSimulation:
                 qvel[v[:3]] = (want[:3] - qpos[q[:3]]) / h
 
     def _tear(self) -> None:
-        now = links.torn(*self._law_args()) & ~self._broken
-        now[np.setdiff1d(np.arange(len(now)), self._built)] = False
+        now = links.torn(*self._law_args()) & ~self._broken & self._is_built
         if now.any():
             self._broken |= now
             self._set_coefficients()
