@@ -13,23 +13,11 @@ compare within one run only).
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
 from springmesh import bench
+from springmesh.cli.options import parse_engine_assignments
 from springmesh.engines import ENGINES
-
-
-def _options(items: list[str]) -> dict[str, dict[str, Any]]:
-    out: dict[str, dict[str, Any]] = {}
-    for item in items:
-        engine, _, kv = item.partition(":")
-        key, _, value = kv.partition("=")
-        try:
-            out.setdefault(engine, {})[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out.setdefault(engine, {})[key] = value
-    return out
 
 
 def main() -> None:
@@ -56,7 +44,8 @@ def main() -> None:
         ratio = f"{row['ratio']:.2f}" if "ratio" in row else row.get("note", "")
         print(f"| {row['case']} | {row['engine']} | " + " | ".join(cells) + f" | {ratio} |")
 
-    bench.run(args.workload, args.engines, args.steps, args.cells, _options(args.option), show)
+    options = parse_engine_assignments("--option", args.option)
+    bench.run(args.workload, args.engines, args.steps, args.cells, options, show)
 
 
 if __name__ == "__main__":

@@ -87,6 +87,18 @@ def parse_assignments(name: str, items: list[str]) -> dict[str, Any]:
     return out
 
 
+def parse_engine_assignments(name: str, items: list[str]) -> dict[str, dict[str, Any]]:
+    """``ENGINE:KEY=VALUE`` strings (options for several engines at once) to a dict of each
+    engine's options, values parsed as in :func:`parse_assignments`."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        engine, sep, assignment = item.partition(":")
+        if not sep:
+            raise ParameterError(name, item, "must be ENGINE:KEY=VALUE")
+        out.setdefault(engine, {}).update(parse_assignments(name, [assignment]))
+    return out
+
+
 def _with_options(
     options: list[tuple[str, Any, Any, str]],
     make: Callable[[dict[str, Any]], dict[str, Any]],

@@ -125,14 +125,9 @@ def bench(
     """Time the engines on one workload in the same run: steps/s and the ratio to the first
     engine (compare ratios within one run: the machine's speed varies between runs)."""
     from springmesh import bench as b
-    from springmesh.cli.options import parse_assignments
+    from springmesh.cli.options import parse_engine_assignments
 
-    options: dict[str, dict[str, Any]] = {}
-    for item in engine_option or []:
-        name, sep, assignment = item.partition(":")
-        if not sep:
-            raise ParameterError("--engine-option", item, "must be ENGINE:KEY=VALUE")
-        options.setdefault(name, {}).update(parse_assignments("--engine-option", [assignment]))
+    options = parse_engine_assignments("--engine-option", engine_option or [])
     cpu = None if all_cores else b.one_core()
     rows = b.run(workload, engine, steps, cells, options)
     if as_json:
