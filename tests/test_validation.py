@@ -434,3 +434,10 @@ def test_loader_property_a_damaged_file_is_a_valid_topology_or_one_clear_error(s
     assert np.isfinite(top.positions).all()
     assert top.links.size == 0 or top.links.max() < top.n_nodes
     assert (top.rest_length > 0).all()
+
+
+def test_a_long_narrow_mesh_by_size_is_not_counted_as_a_square():
+    # 1 x 3000 m at 1 m is 6,002 nodes; a per-side check once squared 3,000 and refused it.
+    assert tp.grid(size=(1, 3000), spacing=1).n_nodes == 6002
+    with pytest.raises(ParameterError, match="more than the limit"):
+        tp.grid(size=(1e8, 1e8), spacing=1e-300)  # an inf cell count, refused before round()

@@ -111,7 +111,8 @@ def resolve_cells(
     for v in (b, h):
         check_extent(v, "size", tuple(size))
         ratio = v / s
-        check_size(int(min(ratio, 1e18)) ** 2, "size", tuple(size))  # before any array
+        # One side's nodes alone bound the total: checked before round() meets an inf.
+        check_size(int(min(ratio, 1e18)) + 1, "size", tuple(size))
         n = round(ratio)
         if n < 1 or not math.isclose(n * s, v, rel_tol=1e-6):
             raise ParameterError("size", tuple(size), f"must be a whole multiple of spacing {s}")
