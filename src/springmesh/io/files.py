@@ -223,10 +223,10 @@ def template_shape_error(top: Topology, positions: np.ndarray) -> str | None:
     if ratio.min() > 0 and ratio.max() / ratio.min() <= 1.5:
         return None
     n = len(p)
+    step = np.linalg.norm(np.diff(p, axis=0), axis=1)  # from each node to the next
     for cols in range(2, n):  # a grid template: rows of `cols` nodes, row after row
         if n % cols:
             continue
-        step = np.linalg.norm(np.diff(p, axis=0), axis=1)
         in_row = np.ones(n - 1, bool)
         in_row[cols - 1 :: cols] = False
         if in_row.any() and step[in_row].max() <= 1.5 * step[in_row].min():
