@@ -21,9 +21,9 @@ app = typer.Typer(
 
 
 def _register() -> None:
-    from springmesh.cli import grasp, run, topology, view
+    from springmesh.cli import grasp, run, sweep, topology, view
 
-    for module in (topology, run, view, grasp):
+    for module in (topology, run, sweep, view, grasp):
         module.register(app)
 
 

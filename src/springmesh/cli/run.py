@@ -67,7 +67,13 @@ def reproduce(
     engine_opts: dict[str, Any],
     full: Annotated[bool, typer.Option("--full", help="Every case of the paper (180).")] = False,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("results"),
-    workers: Annotated[int, typer.Option(help="Parallel local processes.")] = 2,
+    workers: Annotated[int, typer.Option(help="Cases running at once.")] = 2,
+    backend: Annotated[
+        str, typer.Option(help="local (spawned processes) or ray (docs/sweeps.md).")
+    ] = "local",
+    address: Annotated[
+        str | None, typer.Option(help="--backend ray: join the cluster at auto or HOST:PORT.")
+    ] = None,
     progress: Annotated[bool, typer.Option(help="Show a progress bar on stderr.")] = True,
     as_json: JsonOut = False,
 ) -> None:
@@ -77,13 +83,15 @@ def reproduce(
     skipped on a rerun (a case is reused only with the same engine and options).
     """
     from springmesh.reproduce import reproduce as run
+    from springmesh.sweep.backends import check_backend
 
     if workers < 1:
         raise ParameterError("workers", workers, "must be >= 1")
+    check_backend(backend, workers, address)
     opts = checked_engine_options(engine, engine_opts)
     report = run(
         out, full=full, workers=workers, progress=progress and not as_json, engine=engine,
-        options=opts,
+        options=opts, backend=backend, address=address,
     )  # fmt: skip
     files = sorted(str(p) for p in Path(out).iterdir() if p.is_file())
     emit({"report": str(report), "engine": engine, "options": opts, "files": files}, as_json)

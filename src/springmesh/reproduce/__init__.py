@@ -75,9 +75,12 @@ def reproduce(
     cases: list[Case] | None = None,
     engine: str = DEFAULT_ENGINE,
     options: Mapping[str, Any] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> Path:
     """Run the protocol (quick selection or every case) on ``engine`` with its ``options``,
-    the experiments, and the report."""
+    the experiments, and the report. ``backend``: "local" (processes) or "ray" (a local Ray,
+    or the cluster at ``address``)."""
     from springmesh.reproduce import report
 
     opts = tuple(make_options(engine, options).to_dict().items())
@@ -91,7 +94,9 @@ def reproduce(
             Case(j, 10, 10.0, 4.0, engine=engine, options=opts) for j in ("sj-axial", "sj-unity")
         ]
         cases = sorted(set(cases))
-    rows = run_cases(cases, out, workers=workers, progress=progress)
+    rows = run_cases(
+        cases, out, workers=workers, progress=progress, backend=backend, address=address
+    )
     write_csv(rows, out / "cases.csv")
     exps = {name: run_experiment(name, out, engine, dict(opts)) for name in experiments}
     return report.write(rows, exps, out, other_engine_records(out, rows))

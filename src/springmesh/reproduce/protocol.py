@@ -11,7 +11,6 @@ import json
 import math
 import os
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -125,23 +124,9 @@ def run_case(case: Case, max_time: float = 60.0) -> dict[str, Any]:
             scene, case.engine, case.engine_options, RestCriterion(max_time=max_time)
         )
     except SimulationError as e:  # recorded, not fatal: the other cases still run
-        row = case.inputs()
-        row.update(
-            id=case.id,
-            nodes=top.n_nodes,
-            links=top.n_links,
-            spacing=top.spacing,
-            d_mean=None,
-            k_eq=None,
-            settled=False,
-            reason=str(e),
-            profile_x=[],
-            profile_w=[],
-            oracle_d_mean=None,
-            oracle_k_eq=None,
-            oracle_rel_err=None,
+        return failed_row(case, str(e)) | dict(
+            nodes=top.n_nodes, links=top.n_links, spacing=top.spacing
         )
-        return row
     pos = sim.state().node_positions
     ok = result.settled
     x, w = measure.centre_line_profile(top.positions, pos)
@@ -180,10 +165,8 @@ def run_case(case: Case, max_time: float = 60.0) -> dict[str, Any]:
     return row
 
 
-def _run_and_save(case: Case, out: str, max_time: float) -> dict[str, Any]:
-    row = run_case(case, max_time)
-    atomic_write_text(Path(out) / "cases" / f"{case.id}.json", json.dumps(row))
-    return row
+def _save(row: dict[str, Any], out: Path) -> None:
+    atomic_write_text(out / "cases" / f"{row['id']}.json", json.dumps(row))
 
 
 CASE_KEY = ("joint", "cells", "cube_mass", "cube_edge", "scale")
@@ -216,6 +199,21 @@ def load_done(case: Case, out: Path) -> dict[str, Any] | None:
     return row if all(row.get(k) == v for k, v in case.inputs().items()) else None
 
 
+def failed_row(case: Case, reason: str) -> dict[str, Any]:
+    """The record of a case that did not run to a result (it diverged, or its worker
+    raised): no measurements, its reason."""
+    row = case.inputs()
+    row.update(
+        id=case.id, d_mean=None, k_eq=None, settled=False, reason=reason, profile_x=[],
+        profile_w=[], oracle_d_mean=None, oracle_k_eq=None, oracle_rel_err=None,
+    )  # fmt: skip
+    return row
+
+
+def _run_one(job: tuple[Case, float]) -> dict[str, Any]:
+    return run_case(*job)
+
+
 def run_cases(
     cases: Sequence[Case],
     out: str | os.PathLike,
@@ -223,8 +221,16 @@ def run_cases(
     max_time: float = 60.0,
     progress: bool = True,
     on_done: Callable[[dict[str, Any]], None] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every case not already stored in ``out``, in parallel processes; all records."""
+    """Run every case not already stored in ``out`` on ``backend`` (local processes, or Ray:
+    see springmesh.sweep.backends); every record. The driver writes each record as it
+    arrives. A case whose worker raised is recorded in the result, not stored, so that a
+    rerun tries it again."""
+    from springmesh.sweep.backends import check_backend, run_tasks
+
+    check_backend(backend, workers, address)
     out = Path(out)
     (out / "cases").mkdir(parents=True, exist_ok=True)
     rows = {c.id: r for c in cases if (r := load_done(c, out)) is not None}
@@ -236,30 +242,27 @@ def run_cases(
         from tqdm import tqdm
 
         bar = tqdm(total=len(cases), initial=len(rows), unit="case", desc="reproduce")
-    if todo:
-        if workers <= 1:
-            for c in todo:
-                rows[c.id] = _run_and_save(c, str(out), max_time)
-                if bar:
-                    bar.update()
-                if on_done:
-                    on_done(rows[c.id])
-        else:
-            import multiprocessing as mp
 
-            # spawn: a fresh interpreter per worker, nothing of PhysX inherited by fork.
-            ctx = mp.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                futures = {pool.submit(_run_and_save, c, str(out), max_time): c for c in todo}
-                for f in as_completed(futures):
-                    row = f.result()
-                    rows[row["id"]] = row
-                    if bar:
-                        bar.update()
-                    if on_done:
-                        on_done(row)
-    if bar:
-        bar.close()
+    def done(i: int, row: dict[str, Any]) -> None:
+        _save(row, out)
+        finish(row)
+
+    def error(i: int, reason: str) -> None:
+        finish(failed_row(todo[i], f"failed: {reason}"))
+
+    def finish(row: dict[str, Any]) -> None:
+        rows[row["id"]] = row
+        if bar:
+            bar.update()
+        if on_done:
+            on_done(row)
+
+    try:
+        jobs = [(c, max_time) for c in todo]
+        run_tasks(_run_one, jobs, done, error, backend=backend, workers=workers, address=address)
+    finally:
+        if bar:
+            bar.close()
     return [rows[c.id] for c in cases]
 
 

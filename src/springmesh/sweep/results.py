@@ -1,0 +1,175 @@
+"""A study's results: the case records, one table (Parquet and CSV, a row per case), and the
+summary: a table of every measurement and plots of each against each varied parameter."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from springmesh.errors import ParameterError
+from springmesh.io import atomic_write_bytes, atomic_write_text
+from springmesh.sweep.study import Case, Study
+
+PARQUET = "results.parquet"
+CSV = "results.csv"
+OK = ("settled",)  # statuses whose measurements the summary trusts
+
+
+def case_row(case: Case, row: dict[str, Any]) -> dict[str, Any]:
+    """A case's table row: its hash and index, every varied parameter (column: its dotted
+    key), the engine and its options, then what the worker measured."""
+    inputs = case.inputs
+    out: dict[str, Any] = {"case": case.id, "index": case.index, "status": row.get("status")}
+    out.update(case.varied)
+    for m in inputs["measure"]:
+        out[m] = row.get(m)
+    out["reason"] = row.get("reason")
+    out["engine"] = inputs["engine"]["name"]
+    out["engine_options"] = json.dumps(inputs["engine"]["options"], sort_keys=True)
+    out.update(row)
+    return out
+
+
+def load_record(out: Path, case: Case) -> dict[str, Any] | None:
+    """The stored row of ``case``, if its record is there with the same inputs."""
+    try:
+        rec = json.loads((out / "cases" / f"{case.id}.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(rec, dict) or rec.get("inputs") != case.inputs:
+        return None
+    row = rec.get("row")
+    return case_row(case, row) if isinstance(row, dict) and "status" in row else None
+
+
+def _columns(rows: Sequence[dict[str, Any]]) -> list[str]:
+    return list(dict.fromkeys(k for r in rows for k in r))
+
+
+def _cell(v: Any) -> Any:
+    """A value one column type can hold: lists (``cells = [10, 10]``) and tables as JSON."""
+    if isinstance(v, (list, tuple, dict)):
+        return json.dumps(v)
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _column(values: list[Any]) -> list[Any]:
+    """One type per column: numbers stay numbers (ints as floats when mixed), anything else
+    mixed with them becomes text."""
+    kinds = {type(v) for v in values if v is not None}
+    if kinds <= {int, float} or len(kinds) <= 1:
+        return [float(v) if kinds == {int, float} and v is not None else v for v in values]
+    return [None if v is None else str(v) for v in values]
+
+
+def write_tables(out: Path, rows: Sequence[dict[str, Any]], study: Study) -> list[str]:
+    """``results.parquet`` and ``results.csv`` (atomically); the files written."""
+    import csv
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    cols = _columns(rows)
+    data = {c: _column([_cell(r.get(c)) for r in rows]) for c in cols}
+    table = pa.table(data) if cols else pa.table({"case": pa.array([], pa.string())})
+    table = table.replace_schema_metadata({"study": study.name})
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    atomic_write_bytes(out / PARQUET, sink.getvalue().to_pybytes())
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(cols)
+    for i in range(len(rows)):
+        w.writerow(["" if data[c][i] is None else data[c][i] for c in cols])
+    atomic_write_text(out / CSV, buf.getvalue())
+    return [str(out / PARQUET), str(out / CSV)]
+
+
+def read_table(out: Path) -> list[dict[str, Any]]:
+    import pyarrow.parquet as pq
+
+    path = Path(out) / PARQUET
+    if not path.is_file():
+        raise ParameterError("summary", str(out), f"has no {PARQUET}: run the study into it first")
+    try:
+        return pq.read_table(path).to_pylist()
+    except Exception as e:  # pyarrow's errors have no common base: a damaged file
+        raise ParameterError("summary", str(path), f"cannot be read: {e}") from None
+
+
+def _facts(out: Path) -> dict[str, Any]:
+    try:
+        facts = json.loads((Path(out) / "study.json").read_text())
+    except (OSError, ValueError):
+        raise ParameterError("summary", str(out), "has no study.json: not a sweep folder") from None
+    return facts if isinstance(facts, dict) else {}
+
+
+def summary(out: str | Path, plots: bool = True) -> dict[str, Any]:
+    """Counts by status, each measurement's range over the settled cases, and (``plots``)
+    one PNG per measurement and varied parameter in ``out/plots``."""
+    out = Path(out)
+    rows = read_table(out)
+    facts = _facts(out)
+    varied = list(facts.get("vary", {}))
+    measure = list(facts.get("measure", []))
+    status: dict[str, int] = {}
+    for r in rows:
+        status[r["status"]] = status.get(r["status"], 0) + 1
+    stats = []
+    for m in measure:
+        v = sorted(x for r in rows if r["status"] in OK and isinstance(x := r.get(m), float))
+        stats.append({
+            "measurement": m,
+            "cases": len(v),
+            "min": v[0] if v else None,
+            "median": v[len(v) // 2] if v else None,
+            "max": v[-1] if v else None,
+        })  # fmt: skip
+    files = _plots(out, rows, varied, measure, facts.get("vary", {})) if plots else []
+    return {"study": facts.get("name"), "cases": len(rows), "status": status,
+            "measurements": stats, "varied": varied, "plots": files, "rows": rows}  # fmt: skip
+
+
+def _plots(out: Path, rows, varied, measure, kinds) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    (out / "plots").mkdir(exist_ok=True)
+    files = []
+    for p in varied:
+        xs = [r.get(p) for r in rows]
+        if not all(isinstance(x, (int, float)) for x in xs if x is not None):
+            continue  # text-valued parameters (an engine's name): no axis to plot along
+        for m in measure:
+            fig, ax = plt.subplots(figsize=(5, 3.5))
+            for ok, style in ((True, dict(marker="o", ls="")), (False, dict(marker="x", ls=""))):
+                pts = [
+                    (r[p], r[m]) for r in rows
+                    if (r["status"] in OK) == ok and isinstance(r.get(m), float)
+                    and r.get(p) is not None
+                ]  # fmt: skip
+                if pts:
+                    label = "settled" if ok else "not settled"
+                    ax.plot(*zip(*sorted(pts), strict=True), label=label, **style)
+            if kinds.get(p) in ("logrange", "loguniform"):
+                ax.set_xscale("log")
+            ax.set_xlabel(p)
+            ax.set_ylabel(m)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+            name = f"{m}_vs_{p}.png"
+            buf = io.BytesIO()
+            fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
+            plt.close(fig)
+            atomic_write_bytes(out / "plots" / name, buf.getvalue())
+            files.append(str(out / "plots" / name))
+    return files
