@@ -307,3 +307,12 @@ def test_reproduce_runs_on_ray_with_the_same_records(local_ray, tmp_path):
 def test_the_studies_sources_are_checked():
     with pytest.raises(ParameterError, match="study.samples"):
         _study(study__samples=3)  # no random parameter to draw
+
+
+def test_the_shipped_example_study_is_valid():
+    from pathlib import Path
+
+    from springmesh.sweep import load
+
+    st = load(Path(__file__).parents[1] / "examples" / "bed_stiffness.toml")
+    assert st.n_cases() == 15 and st.varied_keys == ("material.k", "load.mass")
