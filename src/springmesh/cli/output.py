@@ -24,6 +24,7 @@ def emit(data: dict[str, Any] | list, as_json: bool, title: str = "") -> None:
         typer.echo(json.dumps(json_safe(data), indent=2, allow_nan=False))
         return
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     if isinstance(data, dict):  # one record reads better vertically
@@ -31,14 +32,14 @@ def emit(data: dict[str, Any] | list, as_json: bool, title: str = "") -> None:
         table.add_column("quantity")
         table.add_column("value")
         for k, v in data.items():
-            table.add_row(k, _fmt(v))
+            table.add_row(escape(str(k)), escape(_fmt(v)))  # units in [..] are not markup
     else:
         table = Table(title=title or None)
         keys = list(data[0]) if data else []
         for k in keys:
-            table.add_column(k)
+            table.add_column(escape(str(k)))
         for r in data:
-            table.add_row(*(_fmt(r[k]) for k in keys))
+            table.add_row(*(escape(_fmt(r[k])) for k in keys))
     Console().print(table)
 
 

@@ -7,8 +7,9 @@ An engine is a folder here whose ``__init__`` imports nothing heavy and provides
 - ``version() -> str``, ``CAPABILITIES`` (names from engines.protocol.CAPABILITIES);
 - ``check_scene(scene, options)``: raise UnsupportedSceneError naming what it cannot realise;
 - ``create(scene, options) -> Simulation``: import the engine's package and build;
-- optionally ``VARIANTS`` (option sets that reports compare) and ``settings(options) -> str``
-  (what the options mean, in words, for reports).
+- optionally ``VARIANTS`` (option sets that reports compare), ``settings(options) -> str``
+  (what the options mean, in words, for reports) and ``PRECISE_OPTIONS`` (the options a
+  measurement that needs the solver's full precision runs with: calibration).
 
 Adding an engine is adding its folder and a line in ``_MODULES``; see docs/architecture.md.
 """
@@ -96,6 +97,12 @@ def build(
     return mod.create(scene, opts)
 
 
+def precise_options(name: str) -> dict[str, Any]:
+    """The options engine ``name`` runs a precise static measurement with ({} if it names
+    none): what calibration's patch tests use unless told otherwise."""
+    return dict(getattr(engine_module(name), "PRECISE_OPTIONS", {}))
+
+
 def settings(name: str, options: EngineOptions | Mapping[str, Any] | None = None) -> str:
     """The engine's own words for what ``options`` mean (its optional ``settings``), or ""."""
     describe_options = getattr(engine_module(name), "settings", None)
@@ -134,5 +141,6 @@ __all__ = [
     "describe",
     "engine_module",
     "make_options",
+    "precise_options",
     "settings",
 ]

@@ -18,6 +18,9 @@ PACKAGE = "numba"
 CAPABILITIES = ("runtime-edits", "kinematic-bodies", "tearing")
 
 
+PRECISE_OPTIONS = {"tolerance": 1e-10}  # Newton to round-off: static measurements
+
+
 @dataclasses.dataclass(frozen=True)
 class Options(EngineOptions):
     """msd options.

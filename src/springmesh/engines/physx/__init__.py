@@ -19,6 +19,9 @@ CAPABILITIES = ("runtime-edits", "kinematic-bodies", "tearing")
 VARIANTS: tuple[dict, ...] = ({"profile": "unity"}, {"profile": "accurate"})
 
 
+PRECISE_OPTIONS = {"profile": "accurate"}  # the most solver iterations it offers
+
+
 @dataclasses.dataclass(frozen=True)
 class EngineProfile:
     """PhysX solver settings. Bodies and shapes get them one by one; the scene at creation."""

@@ -1,0 +1,159 @@
+"""Commands between springs and materials: material (forward), calibrate (inverse)."""
+
+from typing import Annotated, Any
+
+import typer
+
+from springmesh.cli.options import (
+    JsonOut,
+    KindArg,
+    build_topology,
+    checked_engine_options,
+    engine_options,
+    material_options,
+    topology_options,
+)
+from springmesh.cli.output import emit
+from springmesh.errors import ParameterError, check_positive
+
+MEASURE_STRAIN = 0.002  # the patch tests' strain: small, far from any nonlinearity
+
+
+@topology_options()
+@material_options()
+@engine_options(engine="msd")
+def material(
+    kind: KindArg,
+    topology_params: dict[str, Any],
+    material: dict[str, Any],
+    engine: str,
+    engine_opts: dict[str, Any],
+    thickness: Annotated[
+        float | None, typer.Option(help="Also give bulk E, G and density for this thickness [m].")
+    ] = None,
+    measure: Annotated[
+        bool, typer.Option("--measure", help="Also measure them on patches on --engine.")
+    ] = False,
+    width: Annotated[int, typer.Option(help="--measure: the patches' width in cells.")] = 20,
+    as_json: JsonOut = False,
+) -> None:
+    """The continuum constants of a lattice and material: membrane stiffness E·t along x, y and
+    45°, Poisson's ratio, shear stiffness, areal density, bending stiffness, anisotropy. By
+    lattice homogenisation; with --measure also by uniaxial and shear tests of free patches
+    on an engine (docs/calibration.md)."""
+    from springmesh.calibration import homogenise
+    from springmesh.material import Material
+
+    if thickness is not None:
+        check_positive("thickness", thickness)
+    if width < 2 or width > 200:
+        raise ParameterError("width", width, "must be an integer from 2 to 200 cells")
+    params = dict(topology_params)
+    if params.get("cells") is None and params.get("size") is None:
+        params["cells"] = (6, 6)  # the constants do not depend on the mesh's extent
+    top = build_topology(kind, params)
+    mat = Material().replace(**material)
+    opts = checked_engine_options(engine, engine_opts) if engine_opts else None
+    c = homogenise(top, mat)
+    data = c.to_dict(thickness)
+    notes = data.pop("notes")
+    if measure:
+        from springmesh.calibration.patch import measure as run_patches
+
+        if not c.youngs_x > 0:
+            raise ParameterError("measure", kind.value, "this lattice has no stiffness to measure")
+        build = {k: v for k, v in params.items() if k not in ("cells", "size") and v is not None}
+        build["spacing"] = top.spacing
+        r = run_patches(kind.value, build, mat, width, MEASURE_STRAIN * c.youngs_x, engine, opts)
+        data["measured"] = {
+            "engine": engine,
+            "width_cells": width,
+            "membrane_stiffness_x": r.membrane_stiffness_x,
+            "membrane_stiffness_y": r.membrane_stiffness_y,
+            "poisson": r.poisson,
+            "shear_stiffness": r.shear_stiffness,
+            "settled": r.settled,
+        }
+    data["notes"] = notes
+    if as_json:
+        emit(data, True)
+        return
+    show = {k: v for k, v in data.items() if k not in ("membrane_matrix", "bending_matrix")}
+    measured = show.pop("measured", None)
+    show.pop("notes")
+    emit(show, False, f"continuum constants of the {kind.value}")
+    if measured:
+        emit(measured, False, f"measured on {engine}")
+    for n in notes:
+        typer.echo(f"note: {n}")
+
+
+def calibrate(
+    youngs: Annotated[float | None, typer.Option(help="Young's modulus E [Pa].")] = None,
+    thickness: Annotated[float | None, typer.Option(help="Thickness t [m].")] = None,
+    poisson: Annotated[float | None, typer.Option(help="Poisson's ratio ν.")] = None,
+    density: Annotated[float | None, typer.Option(help="Density ρ [kg/m³].")] = None,
+    bending: Annotated[
+        float | None, typer.Option(help="Bending stiffness D [N m] (default: E t³/(12(1-ν²))).")
+    ] = None,
+    topology: Annotated[str | None, typer.Option(help="grid, beehive or multilayer.")] = None,
+    spacing: Annotated[float | None, typer.Option(help="Node spacing S [m].")] = None,
+    joint: Annotated[
+        str | None, typer.Option(help="spring (axial Spring Joints) or configurable (bending).")
+    ] = None,
+    layers: Annotated[
+        int | None, typer.Option(help="multilayer: layers through the thickness.")
+    ] = None,
+    isotropic: Annotated[
+        bool, typer.Option("--isotropic", help="grid: diagonals at k/2 (ν = 1/3), isotropic.")
+    ] = False,
+    preset: Annotated[
+        str | None, typer.Option(help="Start from a preset: cotton, silicone or foam.")
+    ] = None,
+    as_json: JsonOut = False,
+) -> None:
+    """The springs for a material: link stiffness, diagonal factor, node mass, angular and
+    interlayer stiffness. Says what the lattice cannot represent, and checks its answer by
+    homogenising what it chose (docs/calibration.md)."""
+    from springmesh.calibration import PRESETS, Target, calibrate as run, preset as get
+
+    given = {"youngs": youngs, "thickness": thickness, "poisson": poisson, "density": density,
+             "bending": bending}  # fmt: skip
+    if preset is not None:
+        p = get(preset)
+        base = {k: getattr(p.target, k) for k in given}
+        target = Target(**{**base, **{k: v for k, v in given.items() if v is not None}})
+        topology = topology or p.topology
+        joint = joint or p.joint
+        spacing = spacing or p.spacing
+    else:
+        missing = [k for k in ("youngs", "thickness", "poisson", "density") if given[k] is None]
+        if missing:
+            raise ParameterError(
+                missing[0], None, "is needed (or --preset: " + ", ".join(PRESETS) + ")"
+            )
+        target = Target(**given)
+    if spacing is None:
+        raise ParameterError("spacing", None, "is needed: the node spacing S [m]")
+    c = run(target, topology or "grid", spacing, joint or "spring", layers, isotropic)
+    data = c.to_dict()
+    if preset is not None:
+        data["preset"] = get(preset).to_dict()
+    if as_json:
+        emit(data, True)
+        return
+    mat = c.material
+    keys = ("joint", "spring_model", "k", "c", "node_mass", "angular_stiffness",
+            "angular_damping", "k_interlayer", "freeze_rotation")  # fmt: skip
+    emit({**c.topology, **{k: mat[k] for k in keys if mat.get(k) is not None}}, False,
+         "springs")  # fmt: skip
+    emit(data["comparison"], False, "asked and achieved")
+    for n in c.notes:
+        typer.echo(f"note: {n}")
+    if preset is not None:
+        typer.echo(f"source: {get(preset).source}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(material)
+    app.command()(calibrate)
