@@ -115,7 +115,9 @@ def calibrate(
     """The springs for a material: link stiffness, diagonal factor, node mass, angular and
     interlayer stiffness. Says what the lattice cannot represent, and checks its answer by
     homogenising what it chose (docs/calibration.md)."""
-    from springmesh.calibration import PRESETS, Target, calibrate as run, preset as get
+    from springmesh.calibration import PRESETS, Target
+    from springmesh.calibration import calibrate as run
+    from springmesh.calibration import preset as get
 
     given = {"youngs": youngs, "thickness": thickness, "poisson": poisson, "density": density,
              "bending": bending}  # fmt: skip
