@@ -1,0 +1,222 @@
+"""Calibration: homogenised constants against hand-derived values, calibrate -> material ->
+forward round trips, what a lattice cannot represent, patch tests on an engine, the CLI."""
+
+import json
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import springmesh as sm
+from springmesh.calibration import PRESETS, Target, calibrate, homogenise
+from springmesh.calibration.patch import measure
+from springmesh.cli import main
+from springmesh.errors import ParameterError
+
+AXIAL = dict(spring_model="axial", freeze_rotation=True)
+
+
+def test_a_square_lattice_with_diagonals_at_half_k_is_isotropic_with_nu_one_third():
+    k = 7.0
+    c = homogenise(sm.grid((6, 6), spacing=0.3, diagonal_factor=0.5), sm.Material(k=k, **AXIAL))
+    assert c.poisson == pytest.approx(1 / 3, rel=1e-12)
+    assert c.youngs_x == pytest.approx(4 * k / 3, rel=1e-12)
+    assert c.youngs_diagonal == pytest.approx(4 * k / 3, rel=1e-12)
+    assert c.shear == pytest.approx(k / 2, rel=1e-12) and c.isotropic
+    assert c.anisotropy == pytest.approx(1.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("layout", ["paper", "area"])
+def test_a_triangular_lattice_of_central_springs_has_nu_one_third(layout):
+    k, s, m = 3.0, 0.2, 0.05
+    c = homogenise(sm.beehive((6, 6), spacing=s, layout=layout), sm.Material(k=k, node_mass=m,
+                                                                            **AXIAL))  # fmt: skip
+    assert c.youngs_x == pytest.approx(2 * k / math.sqrt(3), rel=1e-12)
+    assert c.youngs_y == pytest.approx(2 * k / math.sqrt(3), rel=1e-12)
+    assert c.poisson == pytest.approx(1 / 3, rel=1e-12) and c.isotropic
+    assert c.areal_density == pytest.approx(m / (math.sqrt(3) / 2 * s * s), rel=1e-12)
+
+
+@given(k=st.floats(0.01, 1e4), f=st.floats(0.01, 10.0), s=st.floats(0.01, 5.0))
+def test_a_grid_of_central_springs_follows_its_closed_form(k, f, s):
+    """C11 = k + k_d, C12 = C66 = k_d for diagonals k_d = f k: nu = f / (1 + f)."""
+    c = homogenise(sm.grid((4, 4), spacing=s, diagonal_factor=f), sm.Material(k=k, **AXIAL))
+    kd = f * k
+    assert c.poisson == pytest.approx(f / (1 + f), rel=1e-9)
+    assert c.youngs_x == pytest.approx(k + kd - kd**2 / (k + kd), rel=1e-9)
+    assert c.shear == pytest.approx(kd, rel=1e-9)
+    assert c.isotropic == (abs(f - 0.5) < 1e-9)
+
+
+def test_what_the_lattices_cannot_do():
+    four = homogenise(sm.grid((6, 6), connectivity=4), sm.Material(**AXIAL))
+    assert four.shear == 0 and four.youngs_diagonal == 0 and four.anisotropy == math.inf
+    assert any("no shear stiffness" in n for n in four.notes)
+    sheet = homogenise(sm.grid((6, 6)), sm.Material(**AXIAL))
+    assert sheet.bending_x == 0 and any("wet paper" in n for n in sheet.notes)
+    paper = homogenise(sm.grid((6, 6)), sm.Material(**AXIAL))  # the paper's sqrt(2) k diagonals
+    assert paper.poisson == pytest.approx(math.sqrt(2) / (1 + math.sqrt(2)))
+    assert paper.anisotropy > 2.0 and not paper.isotropic
+    unity = homogenise(sm.grid((6, 6)), sm.Material())
+    assert any("dead band" in n for n in unity.notes)
+
+
+def test_configurable_joints_are_isotropic_vector_springs_with_bending():
+    k, ks, s = 5.0, 0.3, 0.25
+    c = homogenise(sm.grid((6, 6), spacing=s, diagonal_factor=0.7),
+                   sm.Material(joint="configurable", k=k, angular_stiffness=ks))  # fmt: skip
+    assert abs(c.poisson) < 1e-12 and c.isotropic
+    assert c.youngs_x == pytest.approx(k * (1 + 2 * 0.7), rel=1e-12)
+    # D11: the straight x link and both diagonals turn by kappa * dx = kappa * s each.
+    assert c.bending_x == pytest.approx(3 * ks, rel=1e-12)
+
+
+def test_layers_bend_by_the_parallel_axis_rule():
+    h, k = 0.4, 2.0
+    top = sm.multilayer((6, 6), spacing=1.0, layers=2, separation=h, interlayer="vertical")
+    two = homogenise(top, sm.Material(k=k, **AXIAL))
+    one = homogenise(sm.grid((6, 6), spacing=1.0), sm.Material(k=k, **AXIAL))
+    assert two.membrane[0, 0] == pytest.approx(2 * one.membrane[0, 0], rel=1e-12)
+    assert two.bending[0, 0] == pytest.approx(2 * (h / 2) ** 2 * one.membrane[0, 0], rel=1e-12)
+    assert two.youngs_through_thickness == pytest.approx(k * h / 1.0, rel=1e-12)
+
+
+# -- calibrate ------------------------------------------------------------------------------
+
+targets = st.builds(
+    Target,
+    youngs=st.floats(1e3, 1e9),
+    thickness=st.floats(1e-4, 1e-2),
+    poisson=st.floats(0.05, 0.5),
+    density=st.floats(10.0, 3000.0),
+)
+
+
+def _achieved(cal):
+    from springmesh import topology
+
+    top = topology.build(cal.topology["kind"], cells=(6, 6),
+                         **{k: v for k, v in cal.topology.items() if k != "kind"})  # fmt: skip
+    return homogenise(top, cal.make_material())
+
+
+@given(target=targets, spacing=st.floats(1e-3, 0.1))
+def test_calibrate_then_forward_gives_back_e_nu_and_density_on_a_grid(target, spacing):
+    cal = calibrate(target, "grid", spacing)
+    got = _achieved(cal)
+    assert got.youngs_x == pytest.approx(target.youngs * target.thickness, rel=1e-9)
+    assert got.youngs_y == pytest.approx(target.youngs * target.thickness, rel=1e-9)
+    assert got.poisson == pytest.approx(target.poisson, rel=1e-9)
+    assert got.areal_density == pytest.approx(target.density * target.thickness, rel=1e-9)
+
+
+@given(target=targets)
+def test_an_isotropic_grid_and_a_beehive_give_back_everything_at_nu_one_third(target):
+    target = Target(target.youngs, target.thickness, 1 / 3, target.density)
+    for cal in (calibrate(target, "grid", 0.01, isotropic=True),
+                calibrate(target, "beehive", 0.01)):  # fmt: skip
+        for row in cal.comparison():
+            if "bending" not in row["constant"]:  # Spring Joint sheets do not bend
+                assert row["difference"] == pytest.approx(0.0, abs=1e-9), row
+
+
+@given(target=targets)
+def test_a_configurable_sheet_gives_back_e_bending_and_density(target):
+    cal = calibrate(target, "grid", 0.01, joint="configurable")
+    rows = {r["constant"]: r for r in cal.comparison()}
+    for name in ("membrane stiffness E·t along x [N/m]", "bending stiffness D along x [N m]",
+                 "areal density [kg/m²]"):  # fmt: skip
+        assert rows[name]["difference"] == pytest.approx(0.0, abs=1e-9)
+    assert any("ν = 0" in n for n in cal.notes) or target.poisson == 0
+
+
+def test_a_pad_gives_back_e_in_plane_and_through_its_thickness():
+    target = Target(youngs=5e4, thickness=0.05, poisson=0.3, density=30.0)
+    cal = calibrate(target, "multilayer", 0.01)
+    assert cal.topology["layers"] == 6 and cal.topology["separation"] == pytest.approx(0.01)
+    got = _achieved(cal)
+    assert got.youngs_x == pytest.approx(5e4 * 0.05, rel=1e-9)
+    assert got.poisson == pytest.approx(0.3, rel=1e-6)
+    assert got.youngs_through_thickness == pytest.approx(5e4, rel=1e-9)
+    assert got.areal_density == pytest.approx(30 * 0.05, rel=1e-9)
+    assert any("bending stiffness is" in n for n in cal.notes)
+
+
+def test_what_cannot_be_represented_is_said_or_refused():
+    t = Target(youngs=1e6, thickness=1e-3, poisson=0.3, density=1000.0)
+    assert any("anisotropic" in n for n in calibrate(t, "grid", 0.01).notes)
+    assert any("ν = 1/3" in n for n in calibrate(t, "beehive", 0.01).notes)
+    assert any("no bending" in n for n in calibrate(t, "grid", 0.01).notes)
+    with pytest.raises(ParameterError, match="poisson"):
+        calibrate(Target(1e6, 1e-3, 0.0, 1000.0), "grid", 0.01)
+    with pytest.raises(ParameterError, match="layers"):
+        calibrate(Target(5e4, 0.05, 0.3, 30.0), "multilayer", 0.01, layers=40)
+    for bad in (dict(youngs=-1.0), dict(poisson=0.7), dict(thickness=0.0), dict(density=math.nan)):
+        with pytest.raises(ParameterError, match=next(iter(bad))):
+            Target(**{**dict(youngs=1e6, thickness=1e-3, poisson=0.3, density=1e3), **bad})
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_every_preset_calibrates_and_names_its_source(name):
+    p = PRESETS[name]
+    cal = calibrate(p.target, p.topology, p.spacing, p.joint)
+    rows = {r["constant"]: r for r in cal.comparison()}
+    assert rows["membrane stiffness E·t along x [N/m]"]["difference"] == pytest.approx(0, abs=1e-9)
+    assert rows["areal density [kg/m²]"]["difference"] == pytest.approx(0, abs=1e-9)
+    assert len(p.source) > 40 and cal.make_material().k > 0
+
+
+# -- measured on an engine -------------------------------------------------------------------
+
+
+def test_patch_tests_on_msd_converge_to_the_homogenised_constants():
+    mat = sm.Material(k=100.0, **AXIAL)
+    params = dict(spacing=0.1, diagonal_factor=0.5)
+    closed = homogenise(sm.grid((6, 6), **params), mat)
+    coarse = measure("grid", params, mat, 6, 0.002 * closed.youngs_x, "msd")
+    fine = measure("grid", params, mat, 12, 0.002 * closed.youngs_x, "msd")
+    assert coarse.settled and fine.settled
+    assert fine.poisson == pytest.approx(closed.poisson, rel=0.01)
+    assert fine.shear_stiffness == pytest.approx(closed.shear, rel=0.005)
+    # A strip of n cells is stiffer by O(1/n): it converges as the patch is refined.
+    err = [abs(r.membrane_stiffness_x / closed.youngs_x - 1) for r in (coarse, fine)]
+    assert err[1] < 0.7 * err[0] and err[1] < 0.08
+
+
+# -- the CLI -------------------------------------------------------------------------------
+
+
+def test_the_material_and_calibrate_commands(capsys):
+    args = ["material", "grid", "--spacing", "0.1", "--k", "100", "--spring-model", "axial",
+            "--diagonal-factor", "0.5", "--thickness", "0.001", "--json"]  # fmt: skip
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["membrane_stiffness_x"] == pytest.approx(400 / 3)
+    assert out["youngs_modulus_x"] == pytest.approx(400 / 3 / 0.001)
+    assert main(["calibrate", "--preset", "cotton", "--json"]) == 0
+    cal = json.loads(capsys.readouterr().out)
+    assert cal["material"]["joint"] == "configurable" and cal["preset"]["name"] == "cotton"
+    assert main(["calibrate", "--preset", "cotton"]) == 0
+    assert "source: Kawabata" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["calibrate", "--youngs", "-1", "--thickness", "1e-3", "--poisson", "0.3",
+          "--density", "1e3", "--spacing", "0.01"], "youngs"),
+        (["calibrate", "--youngs", "1e6", "--thickness", "1e-3", "--poisson", "0.7",
+          "--density", "1e3", "--spacing", "0.01"], "poisson"),
+        (["calibrate", "--youngs", "1e6", "--thickness", "1e-3", "--poisson", "0.3",
+          "--density", "1e3"], "spacing"),
+        (["calibrate", "--preset", "velvet"], "preset"),
+        (["calibrate", "--preset", "foam", "--topology", "torus"], "topology"),
+        (["material", "grid", "--thickness", "-1"], "thickness"),
+        (["material", "grid", "--measure", "--width", "1"], "width"),
+    ],
+)  # fmt: skip
+def test_bad_calibration_input_is_one_line_and_exit_2(capsys, args, needle):
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err
