@@ -3,6 +3,7 @@ forward round trips, what a lattice cannot represent, patch tests on an engine, 
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 from hypothesis import given
@@ -220,3 +221,76 @@ def test_bad_calibration_input_is_one_line_and_exit_2(capsys, args, needle):
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and needle in err
+
+
+# -- the validation suite: small instances within their stated tolerances ---------------------
+
+
+def test_hencky_coefficient_is_hencky_s_value():
+    from springmesh.calibration.validate import hencky_coefficient
+
+    assert hencky_coefficient(0.3) == pytest.approx(0.653, abs=1e-3)  # Hencky (1915)
+    assert hencky_coefficient(0.25) > hencky_coefficient(1 / 3) > hencky_coefficient(0.5)
+
+
+def test_the_point_load_power_law_solves_foppl_s_equations_at_nu_one_third():
+    """N_r = A r^(-2/3) satisfies r (3 N' + r N'') + 1 / (8 π² r² N²) = 0 and the clamped
+    edge (1 - ν) N + N' = 0 at r = 1 (E t = F = a = 1)."""
+    from springmesh.calibration.validate import point_load_coefficient
+
+    a = (9 / (64 * math.pi**2)) ** (1 / 3)
+    for r in (0.1, 0.5, 0.9):
+        n, d1, d2 = a * r ** (-2 / 3), -2 / 3 * a * r ** (-5 / 3), 10 / 9 * a * r ** (-8 / 3)
+        assert r * (3 * d1 + r * d2) + 1 / (8 * math.pi**2 * r**2 * n**2) == pytest.approx(
+            0, abs=1e-9
+        )
+    assert (1 - 1 / 3) * a + (-2 / 3) * a == pytest.approx(0, abs=1e-15)
+    assert point_load_coefficient() == pytest.approx(3 / (4 * math.pi * a))
+
+
+@pytest.mark.parametrize(
+    ("name", "cells", "tolerance"),
+    [
+        ("pressure", 20, 0.02),
+        ("point_load", 20, 0.06),
+        ("pretension", 20, 0.03),
+        ("frequency", 20, 0.015),
+        ("cantilever", 20, 0.10),
+        ("patch", 10, 0.10),
+    ],
+)
+def test_a_small_instance_of_each_validation_case(name, cells, tolerance):
+    from springmesh.calibration.validate import run_case
+
+    r = run_case(name, [cells], "msd")
+    (row,) = r["rows"]
+    assert row["error"] is not None, row
+    assert abs(row["error"]) <= tolerance, row
+
+
+def test_the_cantilevers_converge_to_beam_theory():
+    from springmesh.calibration.validate import run_case
+
+    for name in ("cantilever", "pad_bending"):
+        rows = run_case(name, [10, 20], "msd")["rows"]
+        assert abs(rows[1]["error"]) < abs(rows[0]["error"]) < 0.4
+
+
+def test_validate_writes_its_report_and_reuses_its_records(tmp_path, monkeypatch, capsys):
+    from springmesh.calibration import validate as v
+
+    args = ["validate", "--out", str(tmp_path), "--cells", "6", "--cells", "12",
+            "--case", "frequency", "--case", "pressure", "--json"]  # fmt: skip
+    assert main(args) == 0
+    report = json.loads(capsys.readouterr().out)["report"]
+    text = Path(report).read_text()
+    assert "| frequency |" in text and "## pressure" in text and "Hencky" in text
+    assert (tmp_path / "validation_frequency.png").stat().st_size > 1000
+
+    def no_rerun(*a, **k):
+        raise AssertionError("a stored case was run again")
+
+    monkeypatch.setattr(v, "run_case", no_rerun)
+    assert main(args) == 0
+    assert main(["validate", "--out", str(tmp_path), "--case", "nope"]) == 2
+    assert main(["validate", "--out", str(tmp_path), "--cells", "1"]) == 2

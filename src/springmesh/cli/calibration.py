@@ -1,5 +1,6 @@
 """Commands between springs and materials: material (forward), calibrate (inverse)."""
 
+from pathlib import Path
 from typing import Annotated, Any
 
 import typer
@@ -159,3 +160,28 @@ def calibrate(
 def register(app: typer.Typer) -> None:
     app.command()(material)
     app.command()(calibrate)
+    app.command()(validate)
+
+
+@engine_options(engine="msd")
+def validate(
+    engine: str,
+    engine_opts: dict[str, Any],
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("validation"),
+    cells: Annotated[
+        list[int] | None, typer.Option(help="Cells per side (repeat; default 5 10 20 40).")
+    ] = None,
+    case: Annotated[
+        list[str] | None, typer.Option(help="Only these cases (repeat; default: all).")
+    ] = None,
+    progress: Annotated[bool, typer.Option(help="Say which case runs, on stderr.")] = True,
+    as_json: JsonOut = False,
+) -> None:
+    """The lattice against continuum mechanics: patch tests, membranes (Hencky, point load,
+    pretension, vibration), a Configurable Joint cantilever and a pad in bending, at several
+    resolutions, on --engine. Writes OUT/validation.md with plots (docs/calibration.md)."""
+    from springmesh.calibration import validate as v
+
+    opts = checked_engine_options(engine, engine_opts) if engine_opts else None
+    path = v.run(out, engine, opts, cells or v.DEFAULT_CELLS, case, progress and not as_json)
+    emit({"report": str(path), "engine": engine}, as_json)
