@@ -294,3 +294,59 @@ def test_validate_writes_its_report_and_reuses_its_records(tmp_path, monkeypatch
     assert main(args) == 0
     assert main(["validate", "--out", str(tmp_path), "--case", "nope"]) == 2
     assert main(["validate", "--out", str(tmp_path), "--cells", "1"]) == 2
+
+
+# -- fitting a pad to an indentation curve ---------------------------------------------------
+
+EXAMPLE = Path(__file__).parents[1] / "examples" / "indentation.csv"
+TRUE_K, TRUE_KV = 200.0, 100.0  # what examples/make_indentation.py made it from
+
+
+def test_a_pad_s_forces_scale_with_its_stiffness_at_rest():
+    """The fit's premise: every force of the pad, contacts included, scales with k."""
+    import numpy as np
+
+    from springmesh.calibration.fit import Indentation, simulate
+
+    setup = Indentation(cells=5, layers=2)
+    d = np.array([0.001, 0.003])
+    one = simulate(setup, 50.0, 20.0, d)
+    three = simulate(setup, 150.0, 60.0, d)
+    assert three == pytest.approx(3 * one, rel=1e-6)
+
+
+def test_the_fit_recovers_the_shipped_pad_within_2_percent(tmp_path, capsys):
+    out = tmp_path / "fit.png"
+    assert main(["calibrate", "--fit", str(EXAMPLE), "--plot", str(out), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["k"] == pytest.approx(TRUE_K, rel=0.02)
+    assert r["k_interlayer"] == pytest.approx(TRUE_KV, rel=0.02)
+    assert r["relative_residual"] < 0.01 and 0 < r["sigma_k"] < 0.02 * r["k"]
+    assert out.stat().st_size > 1000
+
+
+def test_with_the_ratio_held_only_k_is_fitted():
+    from springmesh.calibration.fit import Indentation, fit, read_curve
+
+    d, f = read_curve(EXAMPLE)
+    r = fit(d, f, Indentation(), ratio=TRUE_KV / TRUE_K)
+    assert r.k == pytest.approx(TRUE_K, rel=0.005)
+    assert r.k_interlayer / r.k == pytest.approx(0.5) and r.curves < 10
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("d,f\n1,2\n", "depth and force"),
+        ("depth,force\n0.001,1\n0.002,x\n0.003,3\n", "not two numbers"),
+        ("depth,force\n0.002,1\n0.001,2\n0.003,3\n", "increasing"),
+        ("depth,force\n0.001,1\n0.002,2\n", "at least 3"),
+        ("depth,force\n0.001,1\n0.002,nan\n0.003,3\n", "not finite"),
+    ],
+)
+def test_a_bad_indentation_file_is_one_line_and_exit_2(tmp_path, capsys, text, needle):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    assert main(["calibrate", "--fit", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err, err

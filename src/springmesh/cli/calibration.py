@@ -111,11 +111,29 @@ def calibrate(
     preset: Annotated[
         str | None, typer.Option(help="Start from a preset: cotton, silicone or foam.")
     ] = None,
+    fit: Annotated[
+        Path | None, typer.Option(help="Fit a pad to this force-indentation CSV (depth, force).")
+    ] = None,
+    pad_size: Annotated[float, typer.Option(help="--fit: the pad's side [m].")] = 0.1,
+    pad_cells: Annotated[int, typer.Option(help="--fit: the pad's cells per side.")] = 8,
+    punch: Annotated[float, typer.Option(help="--fit: the flat square punch's edge [m].")] = 0.02,
+    interlayer_ratio: Annotated[
+        float | None, typer.Option(help="--fit: hold k_interlayer / k at this (fit k only).")
+    ] = None,
+    engine: Annotated[str, typer.Option(help="--fit: the engine in the loop.")] = "msd",
+    plot: Annotated[
+        Path | None, typer.Option(help="--fit: write measured against simulated here (.png).")
+    ] = None,
     as_json: JsonOut = False,
 ) -> None:
     """The springs for a material: link stiffness, diagonal factor, node mass, angular and
     interlayer stiffness. Says what the lattice cannot represent, and checks its answer by
-    homogenising what it chose (docs/calibration.md)."""
+    homogenising what it chose. With --fit: a pad's k and k_interlayer fitted to a measured
+    indentation curve, with the engine in the loop (docs/calibration.md)."""
+    if fit is not None:
+        _fit(fit, pad_size, thickness, pad_cells, layers, punch, interlayer_ratio, engine,
+             plot, as_json)  # fmt: skip
+        return
     from springmesh.calibration import PRESETS, Target
     from springmesh.calibration import calibrate as run
     from springmesh.calibration import preset as get
@@ -155,6 +173,37 @@ def calibrate(
         typer.echo(f"note: {n}")
     if preset is not None:
         typer.echo(f"source: {get(preset).source}")
+
+
+def _fit(path, size, thickness, cells, layers, punch, ratio, engine, plot, as_json) -> None:
+    from springmesh import io
+    from springmesh.calibration import fit as f
+    from springmesh.engines import ENGINES
+    from springmesh.errors import check_choice
+
+    check_choice("engine", engine, ENGINES)
+    if plot is not None:
+        io.check_writable(plot, (".png",), "plot")
+    setup = f.Indentation(
+        size=size, thickness=0.02 if thickness is None else thickness, cells=cells,
+        layers=3 if layers is None else layers, punch=punch,
+    )  # fmt: skip
+    depths, forces = f.read_curve(path)
+    result = f.fit(depths, forces, setup, engine, ratio=ratio)
+    if plot is not None:
+        f.plot(result, plot)
+    data = {"k": result.k, "sigma_k": result.sigma_k, "k_interlayer": result.k_interlayer,
+            "sigma_k_interlayer": result.sigma_k_interlayer,
+            "rms_residual": result.rms_residual, "relative_residual": result.relative_residual,
+            "curves_simulated": result.curves, "engine": engine,
+            "setup": {k: v for k, v in vars(setup).items()}}  # fmt: skip
+    if plot is not None:
+        data["plot"] = str(plot)
+    if as_json:
+        emit(data | {"depths": result.depths, "measured": result.measured,
+                     "simulated": result.simulated}, True)  # fmt: skip
+        return
+    emit({k: v for k, v in data.items() if k != "setup"}, False, f"fit to {path}")
 
 
 def register(app: typer.Typer) -> None:
