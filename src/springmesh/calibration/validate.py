@@ -355,7 +355,7 @@ CASES: dict[str, Case] = {
              "F / (2π T): the slope of w against -ln r [m]",
              "linear membrane theory: T ∇²w = -F δ, w = F / (2π T) ln(a / r)",
              "isotropic prestrain 1 %, T = (C11 + C12) ε0; w at most 1 % of a; fitted "
-             "over 2.5 s < r < 0.7 a", _pretension, TARGET),
+             "over 2.5 spacings < r < 0.7 a", _pretension, TARGET),
         Case("frequency", "square pretensioned membrane, free vibration",
              "fundamental frequency [Hz]",
              "the wave equation on a square: f11 = sqrt(T / (2 ρ_A)) / L",
