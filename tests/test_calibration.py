@@ -252,7 +252,7 @@ def test_the_point_load_power_law_solves_foppl_s_equations_at_nu_one_third():
     ("name", "cells", "tolerance"),
     [
         ("pressure", 20, 0.02),
-        ("point_load", 20, 0.06),
+        ("point_load", 20, 0.02),
         ("pretension", 20, 0.03),
         ("frequency", 20, 0.015),
         ("cantilever", 20, 0.10),

@@ -11,8 +11,8 @@ theory's. Each states its source and its assumptions. Cases:
   the nodes). Centre deflection against Hencky's solution of Föppl's membrane equations,
   w0 = K(ν) a (q a / E t)^(1/3), K from the equations solved numerically here;
 - ``point_load``: the same membrane under a central force. At ν = 1/3 Föppl's equations
-  have the exact solution N_r = A r^(-2/3), w0 = 3 / (4π A) a (F / (E t a))^(1/3),
-  A = (9 / 64π²)^(1/3);
+  have the exact solution N_r = A r^(-2/3), w = C a (F / (E t a))^(1/3) (1 - (r/a)^(2/3)),
+  C = 3 / (4π A), A = (9 / 64π²)^(1/3); C is fitted to the deflections away from the load;
 - ``pretension``: a membrane under isotropic pretension T (links shorter than the spacing)
   and a small central force. The slope of w against ln r, against -F / (2π T);
 - ``frequency``: a square pretensioned membrane released from a uniform load. Its
@@ -211,8 +211,18 @@ def _point_load(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float,
     sim = engines.build(Scene(top, _quick_damping(mat, n, omega), pins=pinned), engine, options)
     if not _settle(sim, forces, 300.0):
         raise SimulationError("the point-loaded membrane did not come to rest")
-    w0 = -float(sim.state().node_positions[_centre(top), 2])
-    return w0, coef * RADIUS * (force / (c.youngs_x * RADIUS)) ** (1 / 3)
+    # The constant C of w(r) = C a (F / (E t a))^(1/3) (1 - (r/a)^(2/3)), fitted away from
+    # the load, where the lattice need not resolve the singular tension N_r ~ r^(-2/3).
+    p0 = top.positions
+    r = np.linalg.norm(p0[:, :2], axis=1)
+    ring = ~pinned & (r > 2.5 * top.spacing) & (r < 0.7 * RADIUS)
+    if ring.sum() < 4:
+        raise SimulationError(f"{n} cells: too coarse for the fit (under 4 nodes)")
+    w = -(sim.state().node_positions[ring, 2] - p0[ring, 2])
+    shape = (
+        RADIUS * (force / (c.youngs_x * RADIUS)) ** (1 / 3) * (1 - (r[ring] / RADIUS) ** (2 / 3))
+    )
+    return float(w @ shape / (shape @ shape)), coef
 
 
 PRESTRAIN = 0.01
@@ -345,11 +355,14 @@ CASES: dict[str, Case] = {
              "computed here from " + FOPPL + " (K(0.3) = 0.653, Hencky's value)",
              "no pretension, no bending stiffness, a vertical (dead) load, w0 = 5 % of a",
              _pressure, TARGET),
-        Case("point_load", "clamped circular membrane, central force", "centre deflection [m]",
+        Case("point_load", "clamped circular membrane, central force",
+             "C of w = C a (F / (E t a))^(1/3) (1 - (r/a)^(2/3))",
              "Schwerin, E. (1929), Über Spannungen und Formänderungen kreisringförmiger "
              "Membranen, ZAMM 9, 482-483; at ν = 1/3 " + FOPPL + " have the exact "
              "solution N_r = A r^(-2/3)",
-             "no pretension, the force on the centre node, w0 = 5 % of a", _point_load,
+             "no pretension, the force on the centre node, w0 = 5 % of a; C fitted to the "
+             "deflections over 2.5 spacings < r < 0.7 a (the lattice does not resolve the "
+             "singular tension at the load)", _point_load,
              TARGET),
         Case("pretension", "pretensioned circular membrane, central force",
              "F / (2π T): the slope of w against -ln r [m]",
