@@ -121,6 +121,22 @@ def test_pinned_nodes_stay_put(engine):
     assert (top.positions[~pins, 2] - s.node_positions[~pins, 2]).max() > 0.01  # the rest sags
 
 
+def test_a_force_on_a_held_node_does_nothing_and_says_nothing(engine, capfd):
+    """Forces on every node, the fixed perimeter included (a uniform load, as calibration's
+    membranes apply): the held nodes stay put, the others move, no engine complains."""
+    top = sm.grid((4, 4))
+    sim = build(Scene(top, sm.Material(joint="configurable", k=50, c=5)), engine)
+    f = np.zeros((top.n_nodes, 3))
+    f[:, 2] = -0.05
+    sim.set_node_forces(f)
+    sim.step(50)
+    s = sim.state()
+    held = top.perimeter
+    np.testing.assert_allclose(s.node_positions[held], top.positions[held], atol=1e-6)
+    assert (top.positions[~held, 2] - s.node_positions[~held, 2]).min() > 1e-4
+    assert "critical" not in capfd.readouterr().err.lower()
+
+
 def test_two_identical_runs_are_identical(engine):
     def once():
         scene = Scene(sm.grid((5, 5)), sm.Material(joint="configurable"), (Box(edge=2, mass=1),))

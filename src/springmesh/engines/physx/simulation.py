@@ -233,11 +233,13 @@ class PhysxSimulation:
     def step(self, n: int = 1) -> None:
         forces = self._node_forces
         tears = self.scene.material.tears
+        # A held node is kinematic: a force on it does nothing (PhysX refuses it, loudly).
+        forced = () if forces is None else forces[0][~self._pinned[forces[0]]]
         for _ in range(int(n)):
             if forces is not None:
                 # PhysX clears applied forces after each step, and SAPIEN's CPU system has no
                 # batched call: one call per forced node and step is forced on us.
-                for i in forces[0]:
+                for i in forced:
                     self.nodes[i].add_force_torque(forces[1][i], _ZERO3)
             self.system.step()
             if tears:
