@@ -1,6 +1,7 @@
 """Bad input at the boundaries (the hardening issue's examples): one clear error naming the
 parameter, before anything is allocated; never a traceback or a wrong answer."""
 
+import contextlib
 import dataclasses
 import os
 from decimal import Decimal
@@ -18,6 +19,21 @@ from springmesh.scene import Box, Ground, Scene, Sphere
 
 # The longer campaign: SPRINGMESH_FUZZ_EXAMPLES=10000 (docs/validation.md).
 _CAMPAIGN = settings(max_examples=int(os.environ.get("SPRINGMESH_FUZZ_EXAMPLES", "100")))
+
+
+@contextlib.contextmanager
+def _small_node_limit():
+    """SPRINGMESH_MAX_NODES at 5,000 for the block: the properties are about the limit's
+    message, not the machine's memory."""
+    old = os.environ.get("SPRINGMESH_MAX_NODES")
+    os.environ["SPRINGMESH_MAX_NODES"] = "5000"
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["SPRINGMESH_MAX_NODES"]
+        else:
+            os.environ["SPRINGMESH_MAX_NODES"] = old
 
 
 def _one_line_exit_2(capsys, args, needle):
@@ -315,16 +331,8 @@ def test_cli_property_exit_0_with_standard_json_or_one_line_exit_2(command, opti
         options = [o for o in options if o[0] in ("--cells", "--spacing")]
     args = [*command.split(), *(x for o in options for x in o), "--json"]
     out, err = stdio.StringIO(), stdio.StringIO()
-    old = os.environ.get("SPRINGMESH_MAX_NODES")
-    os.environ["SPRINGMESH_MAX_NODES"] = "5000"  # the property, not the machine's memory
-    try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            code = main(args)
-    finally:
-        if old is None:
-            del os.environ["SPRINGMESH_MAX_NODES"]
-        else:
-            os.environ["SPRINGMESH_MAX_NODES"] = old
+    with _small_node_limit(), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(args)
     if code == 0:
         json.loads(out.getvalue(), parse_constant=lambda c: pytest.fail(f"not JSON: {c}"))
         assert err.getvalue() == ""
@@ -441,3 +449,127 @@ def test_a_long_narrow_mesh_by_size_is_not_counted_as_a_square():
     assert tp.grid(size=(1, 3000), spacing=1).n_nodes == 6002
     with pytest.raises(ParameterError, match="more than the limit"):
         tp.grid(size=(1e8, 1e8), spacing=1e-300)  # an inf cell count, refused before round()
+
+
+# -- the same property on the newer commands: export, material, calibrate, sweep, --fit -------
+
+
+def _exit_0_json_or_one_line_exit_2(args):
+    import contextlib
+    import io as stdio
+    import json
+
+    out, err = stdio.StringIO(), stdio.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main([*args, "--json"])
+    if code == 0:
+        json.loads(out.getvalue(), parse_constant=lambda c: pytest.fail(f"not JSON: {c}"))
+    else:
+        assert code == 2, (args, err.getvalue())
+        lines = err.getvalue().strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("springmesh: error:"), (args, lines)
+    return code
+
+
+_WORD = st.sampled_from(["grid", "beehive", "multilayer", "spring", "configurable", "torus",
+                         "cotton", "foam", "silicone", "velvet", "", "nan"])  # fmt: skip
+_CALIBRATE_OPTION = st.one_of(
+    st.tuples(st.sampled_from(["--youngs", "--thickness", "--poisson", "--density", "--bending",
+                               "--spacing", "--layers"]), _NUM),
+    st.tuples(st.sampled_from(["--topology", "--joint", "--preset"]), _WORD),
+    st.tuples(st.just("--isotropic")),
+)  # fmt: skip
+
+
+@_CAMPAIGN
+@given(st.lists(_CALIBRATE_OPTION, max_size=6))
+def test_calibrate_property(options):
+    _exit_0_json_or_one_line_exit_2(["calibrate", *(x for o in options for x in o)])
+
+
+@_CAMPAIGN
+@given(st.sampled_from(["grid", "beehive", "multilayer"]), st.lists(_OPTION, max_size=3),
+       st.lists(_SIM_OPTION.filter(lambda o: o[0] not in ("--cells", "--cube-mass",
+                                                          "--cube-edge", "--max-time",
+                                                          "--rest-speed", "--hold")),
+                max_size=3),
+       st.one_of(st.none(), _NUM))  # fmt: skip
+def test_material_property(kind, topology, material, thickness):
+    args = ["material", kind, *(x for o in [*topology, *material] for x in o)]
+    if thickness is not None:
+        args += ["--thickness", thickness]
+    with _small_node_limit():
+        _exit_0_json_or_one_line_exit_2(args)
+
+
+@_CAMPAIGN
+@given(st.sampled_from(["grid", "beehive", "multilayer"]), st.lists(_OPTION, max_size=3),
+       st.sampled_from(["x.obj", "x.ply", "x.json", "x.npz", "x.xml", "x.stl", "", "d/x.obj",
+                        "x" * 300 + ".obj"]))  # fmt: skip
+def test_export_property(kind, options, name):
+    import tempfile
+
+    with _small_node_limit(), tempfile.TemporaryDirectory() as tmp:
+        args = ["export", kind, *(x for o in options for x in o), "--out",
+                os.path.join(tmp, name)]  # fmt: skip
+        _exit_0_json_or_one_line_exit_2(args)
+
+
+_TOML_VALUE = st.one_of(
+    st.integers(-3, 6).map(str), st.sampled_from(["1.5", "-1.0", "nan", "inf", "1e308", "0.0",
+                                                  "true", '"axial"', '"grid"', '"msd"', '"x"',
+                                                  "[4, 4]", "[1, 2, 3]", "[]", "{}",
+                                                  "{ range = [1.0, 2.0], num = 2 }",
+                                                  "{ logrange = [0.0, 2.0], num = 2 }",
+                                                  "{ uniform = [1.0, 2.0] }",
+                                                  '{ choice = ["msd"] }']),
+)  # fmt: skip
+_TOML_KEY = st.sampled_from(["study.name", "study.samples", "study.seed", "study.measure",
+                             "topology.kind", "topology.cells", "topology.layers",
+                             "material.k", "material.c", "material.spring_model",
+                             "load.mass", "load.edge", "engine.name", "stop.max_time",
+                             "stop.speed", "vary.material.k", "vary.load.mass",
+                             "vary.engine.name", "vary.topology.cells", "bogus.key"])  # fmt: skip
+
+
+@settings(max_examples=int(os.environ.get("SPRINGMESH_FUZZ_EXAMPLES", "40")), deadline=None)
+@given(st.dictionaries(_TOML_KEY, _TOML_VALUE, max_size=5))
+def test_sweep_property_a_study_runs_or_is_refused_in_one_line(entries):
+    import tempfile
+
+    tables: dict[str, list[str]] = {}
+    for key, value in entries.items():
+        section, _, rest = key.partition(".")
+        tables.setdefault(section, []).append(f'"{rest}" = {value}')
+    # Small and quick whatever is drawn: a few cells, a short run, unless the draw says more.
+    base = {"topology": ["cells = [2, 2]"], "stop": ["max_time = 0.2"], "engine": ['name = "msd"']}
+    for section, lines in base.items():
+        keys = {ln.split("=")[0].strip().strip('"') for ln in tables.get(section, [])}
+        tables.setdefault(section, []).extend(ln for ln in lines if ln.split(" =")[0] not in keys)
+    text = "\n".join(f"[{s}]\n" + "\n".join(v) for s, v in tables.items()) + "\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "s.toml")
+        with open(path, "w") as f:
+            f.write(text)
+        with _small_node_limit():
+            _exit_0_json_or_one_line_exit_2(["sweep", path, "--out", os.path.join(tmp, "o"),
+                                             "--backend", "local", "--workers", "1"])  # fmt: skip
+
+
+@_CAMPAIGN
+@given(st.lists(st.lists(st.one_of(_NUM, st.sampled_from(["depth", "force", "#", ""])),
+                         min_size=1, max_size=3), max_size=6))  # fmt: skip
+def test_fit_property_a_bad_curve_is_one_line(rows):
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "c.csv")
+        with open(path, "w") as f:
+            f.write("\n".join(",".join(r) for r in rows))
+        # Only the file is under test: a curve that reads well would start a fit (seconds).
+        from springmesh.calibration.fit import read_curve
+
+        try:
+            read_curve(path)
+        except ParameterError as e:
+            assert "\n" not in str(e)

@@ -145,7 +145,7 @@ def parse(data: Mapping[str, Any], source: str = "") -> Study:
     if isinstance(measure, str) or not isinstance(measure, list) or not measure:
         raise ParameterError("study.measure", measure, "must be a list of measurement names")
     for m in measure:
-        if m not in MEASUREMENTS:
+        if not isinstance(m, str) or m not in MEASUREMENTS:
             raise ParameterError(
                 "study.measure", m, "is not a measurement (" + ", ".join(MEASUREMENTS) + ")"
             )
@@ -297,7 +297,7 @@ def resolve_inputs(study: Study, varied: Mapping[str, Any]) -> dict[str, Any]:
     from springmesh.material import Material
 
     mat = _named("material", lambda: Material().replace(**sections["material"]))
-    return {
+    inputs = {
         "format": CASE_FORMAT,
         "topology": _topology(sections["topology"]),
         "material": mat.to_dict(),
@@ -306,6 +306,33 @@ def resolve_inputs(study: Study, varied: Mapping[str, Any]) -> dict[str, Any]:
         "stop": _stop(sections["stop"]),
         "measure": list(study.measure),
     }
+    bad = _not_plain(inputs)
+    if bad is not None:  # what the case's hash and record are made of: finite JSON values
+        key, value = bad
+        raise ParameterError(key, value, "must be a finite number, text, a list or a table")
+    return inputs
+
+
+def _not_plain(value: Any, key: str = "") -> tuple[str, Any] | None:
+    """The first (dotted key, value) in ``value`` that JSON cannot hold exactly: a
+    non-finite number, or something that is not a number, text, list or table."""
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            found = _not_plain(v, f"{key}.{k}" if key else str(k))
+            if found:
+                return found
+        return None
+    if isinstance(value, (list, tuple)):
+        for v in value:
+            found = _not_plain(v, key)
+            if found:
+                return found
+        return None
+    if isinstance(value, float) and not math.isfinite(value):
+        return key, value
+    if value is None or isinstance(value, (str, int, float, bool)):
+        return None
+    return key, value
 
 
 def _topology(table: Mapping[str, Any]) -> dict[str, Any]:
@@ -325,8 +352,12 @@ def _topology(table: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _load(table: Mapping[str, Any]) -> dict[str, Any]:
+    from springmesh.errors import check_positive
+
     _known(table, "load", ("mass", "edge"))
-    return {"mass": table.get("mass", 0.0), "edge": table.get("edge", 1.0)}
+    mass = _named("load", lambda: check_positive("mass", table.get("mass", 0.0), allow_zero=True))
+    edge = _named("load", lambda: check_positive("edge", table.get("edge", 1.0)))
+    return {"mass": mass, "edge": edge}
 
 
 def _stop(table: Mapping[str, Any]) -> dict[str, Any]:
@@ -378,6 +409,6 @@ def annotated(e: ParameterError, varied: Mapping[str, Any]) -> ParameterError:
 def builder_params(kind: str) -> tuple[str, ...]:
     from springmesh.topology.lattice import BUILDERS
 
-    if kind not in BUILDERS:
+    if not isinstance(kind, str) or kind not in BUILDERS:
         raise ParameterError("topology.kind", kind, "must be one of " + ", ".join(BUILDERS))
     return ("kind", *inspect.signature(BUILDERS[kind]).parameters)
