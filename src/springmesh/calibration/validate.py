@@ -110,9 +110,10 @@ def _cantilever_omega(bending: float, areal_density: float, length: float) -> fl
     return 3.516 * math.sqrt(bending / areal_density) / length**2
 
 
-def _settle(sim, forces: np.ndarray | None, max_time: float, tol: float = 1e-7) -> bool:
+def _settle(sim, forces: np.ndarray | None, max_time: float, tol: float = 1e-6) -> bool:
     """Step until no node moves by more than ``tol`` of the largest displacement in 20
-    steps; whether it did within ``max_time``."""
+    steps; whether it did within ``max_time``. (1e-6: well inside the cases' accuracy, and
+    above the float32 noise of an engine such as PhysX, which never gets below 1e-7.)"""
     if forces is not None:
         sim.set_node_forces(forces)
     ref = sim.scene.topology.positions
