@@ -235,3 +235,19 @@ def test_physx_refuses_strain_dependent_links_by_name():
     mat = sm.Material(strain_stiffening=1.0)
     with pytest.raises(UnsupportedSceneError, match="strain_stiffening"):
         engines.build(Scene(sm.grid((2, 2)), mat), "physx")
+
+
+def test_a_contact_too_soft_for_its_load_is_said_in_the_result():
+    import springmesh as sm
+    from springmesh.experiment import run_scene
+    from springmesh.rest import RestCriterion
+    from springmesh.scene import Box, Scene
+
+    scene = Scene(sm.grid((6, 6), size=(6, 6)), sm.Material(spring_model="axial",
+                  freeze_rotation=True), (Box(edge=2, mass=5),))  # fmt: skip
+    crit = RestCriterion(max_time=3)
+    stiff, _ = run_scene(scene, "msd", {"contact_stiffness": 100.0}, crit)
+    soft, _ = run_scene(scene, "msd", {"contact_stiffness": 0.5}, crit)
+    assert stiff.diagnostics["warnings"] == [] and "penetrated" not in stiff.reason
+    assert soft.diagnostics["max_penetration"] > 0.1 * 1.0  # the node radius is 1 m
+    assert "contact_stiffness" in soft.reason and soft.diagnostics["warnings"]

@@ -48,9 +48,26 @@ class Diagnostics:
     worst_residual: float = 0.0  # largest final residual of a step [m/s]
     max_penetration: float = 0.0  # deepest contact penetration seen [m]
     contacts: int = 0  # contact points in the last step
+    node_radius: float = 0.0  # what a penetration is judged against [m]
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """Where the answer is not to be trusted as it stands. At rest backward Euler is
+        exact; what can spoil a rest state is a contact penalty too soft for its load."""
+        r = self.node_radius
+        if r > 0 and self.max_penetration > PENETRATION_WARNING * r:
+            return (
+                f"contacts penetrated {self.max_penetration:.3g} m, "
+                f"{self.max_penetration / r:.0%} of the node radius: the contact penalty is "
+                "too soft for this load (raise the msd option contact_stiffness)",
+            )
+        return ()
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        return dataclasses.asdict(self) | {"warnings": list(self.warnings)}
+
+
+PENETRATION_WARNING = 0.1  # of the node radius
 
 
 class _Bodies:
@@ -111,7 +128,7 @@ class MsdSimulation:
         h = scene.dt
         n = top.n_nodes
         self._steps = 0
-        self.diagnostics = Diagnostics()
+        self.diagnostics = Diagnostics(node_radius=scene.material.radius(scene.topology))
         self._x = top.positions.astype(np.float64).copy()
         self._v = np.zeros((n, 3))
         self._pinned = scene.fixed.copy()
