@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -100,20 +100,21 @@ class PatchResult:
         return dataclasses.asdict(self)
 
 
-def _settle(sim, top: Topology, gauge, name: str, max_time: float) -> tuple[np.ndarray, bool]:
-    """Step until the gauge's strain stops changing (by 1e-5 of itself over 20 steps);
-    the strain and whether it did within ``max_time``."""
+def settle(
+    sim, quantity: Callable[[np.ndarray], np.ndarray], tol: float, max_time: float
+) -> tuple[np.ndarray, bool]:
+    """Step 20 at a time until ``quantity(node positions)`` changes by at most ``tol`` of its
+    largest magnitude; (its last value, whether it did within ``max_time``)."""
     last = None
     while sim.time < max_time:
         sim.step(20)
         pos = sim.state().node_positions
         if not np.isfinite(pos).all():
-            raise SimulationError(f"the patch blew up on {sim.engine} under {name}")
-        strain = affine_strain(top, pos, gauge)
-        scale = np.abs(strain).max()
-        if last is not None and np.abs(strain - last).max() <= 1e-5 * scale:
-            return strain, True
-        last = strain
+            raise SimulationError(f"{sim.engine} blew up at t={sim.time:.2f} s")
+        value = quantity(pos)
+        if last is not None and np.abs(value - last).max() <= tol * np.abs(value).max():
+            return value, True
+        last = value
     return last, False
 
 
@@ -153,7 +154,10 @@ def measure(
         opts = engines.precise_options(engine) if options is None else options
         sim = engines.build(Scene(top, mat), engine, opts)
         sim.set_node_forces(edge_forces(top, stress * LOADS[name]))
-        strain, done = _settle(sim, top, gauge, name, max_time)
+        # At rest when the gauge's strain changes by under 1e-5 of itself in 20 steps.
+        strain, done = settle(
+            sim, lambda p, top=top, gauge=gauge: affine_strain(top, p, gauge), 1e-5, max_time
+        )
         settled &= done
         strains[name] = strain.tolist()
     ex, ey, sh = strains["uniaxial_x"], strains["uniaxial_y"], strains["shear"]

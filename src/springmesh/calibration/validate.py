@@ -114,20 +114,12 @@ def _settle(sim, forces: np.ndarray | None, max_time: float, tol: float = 1e-6) 
     """Step until no node moves by more than ``tol`` of the largest displacement in 20
     steps; whether it did within ``max_time``. (1e-6: well inside the cases' accuracy, and
     above the float32 noise of an engine such as PhysX, which never gets below 1e-7.)"""
+    from springmesh.calibration.patch import settle
+
     if forces is not None:
         sim.set_node_forces(forces)
     ref = sim.scene.topology.positions
-    last = None
-    while sim.time < max_time:
-        sim.step(20)
-        pos = sim.state().node_positions
-        if not np.isfinite(pos).all():
-            raise SimulationError(f"{sim.engine} blew up at t={sim.time:.2f} s")
-        scale = np.abs(pos - ref).max()
-        if last is not None and np.abs(pos - last).max() <= tol * max(scale, 1e-300):
-            return True
-        last = pos
-    return False
+    return settle(sim, lambda p: p - ref, tol, max_time)[1]
 
 
 def _circular(n: int, prestrain: float = 0.0) -> tuple[Topology, np.ndarray]:
@@ -214,16 +206,21 @@ def _point_load(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float,
         raise SimulationError("the point-loaded membrane did not come to rest")
     # The constant C of w(r) = C a (F / (E t a))^(1/3) (1 - (r/a)^(2/3)), fitted away from
     # the load, where the lattice need not resolve the singular tension N_r ~ r^(-2/3).
+    r, w = _profile(sim, pinned, n)
+    shape = RADIUS * (force / (c.youngs_x * RADIUS)) ** (1 / 3) * (1 - (r / RADIUS) ** (2 / 3))
+    return float(w @ shape / (shape @ shape)), coef
+
+
+def _profile(sim, pinned: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(r, deflection) of the free nodes between 2.5 spacings and 0.7 a from the centre:
+    where a membrane's profile is compared, away from the load and the edge."""
+    top = sim.scene.topology
     p0 = top.positions
     r = np.linalg.norm(p0[:, :2], axis=1)
     ring = ~pinned & (r > 2.5 * top.spacing) & (r < 0.7 * RADIUS)
     if ring.sum() < 4:
         raise SimulationError(f"{n} cells: too coarse for the fit (under 4 nodes)")
-    w = -(sim.state().node_positions[ring, 2] - p0[ring, 2])
-    shape = (
-        RADIUS * (force / (c.youngs_x * RADIUS)) ** (1 / 3) * (1 - (r[ring] / RADIUS) ** (2 / 3))
-    )
-    return float(w @ shape / (shape @ shape)), coef
+    return r[ring], -(sim.state().node_positions[ring, 2] - p0[ring, 2])
 
 
 PRESTRAIN = 0.01
@@ -246,13 +243,8 @@ def _pretension(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float,
     sim = engines.build(Scene(top, _quick_damping(mat, n, omega), pins=pinned), engine, options)
     if not _settle(sim, forces, 200.0):
         raise SimulationError("the pretensioned membrane did not come to rest")
-    p0 = top.positions
-    r = np.linalg.norm(p0[:, :2], axis=1)
-    ring = ~pinned & (r > 2.5 * top.spacing) & (r < 0.7 * RADIUS)
-    if ring.sum() < 4:
-        raise SimulationError(f"{n} cells: too coarse for the fit (under 4 nodes)")
-    w = -(sim.state().node_positions[ring, 2] - p0[ring, 2])
-    slope = np.polyfit(np.log(r[ring]), w, 1)[0]  # w = F/(2πT) ln(a/r): slope -F/(2πT)
+    r, w = _profile(sim, pinned, n)
+    slope = np.polyfit(np.log(r), w, 1)[0]  # w = F/(2πT) ln(a/r): slope -F/(2πT)
     return float(-slope), force / (2 * math.pi * t)
 
 
@@ -289,45 +281,41 @@ def _frequency(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, 
     return float(f_sim), math.sqrt(t / (2 * rho)) / side
 
 
-def _cantilever_result(sim, top: Topology) -> float:
+def _cantilever_run(
+    top: Topology, base: Material, c: Continuum, n: int, engine: str, options: Mapping[str, Any]
+) -> tuple[float, float]:
+    """``top`` held along x = min under gravity, loaded for a tip deflection of 1 % of its
+    length (small-deflection theory); (the top layer's mean tip deflection, q L^4 / (8 D))."""
+    side = float(np.ptp(top.positions[:, 0]))
+    q = 0.01 * 8 * c.bending_x / side**3
+    mass = q * c.area_per_node / GRAVITY / top.n_layers  # the layers share the load
+    omega = _cantilever_omega(c.bending_x, q / GRAVITY, side)
+    mat = _quick_damping(base.replace(node_gravity=True, node_mass=mass), n, omega)
+    sim = engines.build(Scene(top, mat), engine, options)
+    if not _settle(sim, None, 200.0):
+        raise SimulationError("the cantilever did not come to rest")
     tip = np.isclose(top.positions[:, 0], top.positions[:, 0].max()) & (top.layer == 0)
-    return -float((sim.state().node_positions[tip, 2] - top.positions[tip, 2]).mean())
+    w = -float((sim.state().node_positions[tip, 2] - top.positions[tip, 2]).mean())
+    return w, q * side**4 / (8 * c.bending_x)
 
 
 def _cantilever(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, float]:
     import springmesh as sm
 
-    side = 1.0
-    top = sm.grid((n, n), size=(side, side), diagonal_factor=0.5)
+    top = sm.grid((n, n), size=(1.0, 1.0), diagonal_factor=0.5)
     base = Material(joint="configurable", k=1000.0, node_mass=0.01, fixed="edge-xmin")
     c = homogenise(sm.grid((6, 6), spacing=top.spacing, diagonal_factor=0.5), base)
-    # A tip deflection of 1 % of the length: small deflection theory.
-    q = 0.01 * 8 * c.bending_x / side**3
-    mass = q * c.area_per_node / GRAVITY
-    omega = _cantilever_omega(c.bending_x, mass / c.area_per_node, side)
-    mat = _quick_damping(base.replace(node_gravity=True, node_mass=mass), n, omega)
-    sim = engines.build(Scene(top, mat), engine, options)
-    if not _settle(sim, None, 200.0):
-        raise SimulationError("the cantilever did not come to rest")
-    return _cantilever_result(sim, top), q * side**4 / (8 * c.bending_x)
+    return _cantilever_run(top, base, c, n, engine, options)
 
 
 def _pad_bending(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, float]:
     import springmesh as sm
 
-    side = 1.0
-    kw = dict(layers=2, diagonal_factor=0.5, interlayer="vertical+4")
-    top = sm.multilayer((n, n), size=(side, side), separation=side / 10, **kw)
+    kw = dict(layers=2, diagonal_factor=0.5, interlayer="vertical+4", separation=0.1)
+    top = sm.multilayer((n, n), size=(1.0, 1.0), **kw)
     base = Material(k=1000.0, node_mass=0.01, fixed="edge-xmin", **AXIAL)
-    c = homogenise(sm.multilayer((6, 6), spacing=top.spacing, separation=side / 10, **kw), base)
-    q = 0.01 * 8 * c.bending_x / side**3
-    mass = q * c.area_per_node / GRAVITY / 2  # two layers share the load
-    omega = _cantilever_omega(c.bending_x, 2 * mass / c.area_per_node, side)
-    mat = _quick_damping(base.replace(node_gravity=True, node_mass=mass), n, omega)
-    sim = engines.build(Scene(top, mat), engine, options)
-    if not _settle(sim, None, 200.0):
-        raise SimulationError("the pad did not come to rest")
-    return _cantilever_result(sim, top), q * side**4 / (8 * c.bending_x)
+    c = homogenise(sm.multilayer((6, 6), spacing=top.spacing, **kw), base)
+    return _cantilever_run(top, base, c, n, engine, options)
 
 
 def _patch(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, float]:
