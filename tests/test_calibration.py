@@ -257,6 +257,10 @@ def test_the_point_load_power_law_solves_foppl_s_equations_at_nu_one_third():
         ("frequency", 20, 0.015),
         ("cantilever", 20, 0.10),
         ("patch", 10, 0.10),
+        ("patch_poisson", 10, 0.01),
+        ("patch_shear", 10, 0.001),
+        ("pressure_law", 10, 0.01),
+        ("point_load_law", 10, 0.01),
     ],
 )
 def test_a_small_instance_of_each_validation_case(name, cells, tolerance):

@@ -28,6 +28,7 @@ with the axial law. The patch uses the same lattice and reports E·t along x.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -173,17 +174,19 @@ def _membrane_material() -> Material:
     return Material(k=100.0, node_mass=0.01, friction=0.0, **AXIAL)
 
 
-def _pressure(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, float]:
+def _pressure(
+    n: int, engine: str, options: Mapping[str, Any], sag: float = 0.05
+) -> tuple[float, float]:
     top, pinned = _circular(n)
     mat = _membrane_material()
     c = homogenise(top, mat)
     et = c.youngs_x
     k_coef = hencky_coefficient(c.poisson)
-    # A load that sags the centre by about 5 % of the radius: small rotations (Föppl).
-    q = et * (0.05 / k_coef) ** 3 / RADIUS
+    # A load that sags the centre by ``sag`` of the radius: small rotations (Föppl).
+    q = et * (sag / k_coef) ** 3 / RADIUS
     mass = q * c.area_per_node / GRAVITY
     # The load's own tension, about E t (w0/a)² / 2, sets the slowest transverse mode.
-    omega = _membrane_omega(et * 0.05**2 / 2, mass / c.area_per_node, RADIUS)
+    omega = _membrane_omega(et * sag**2 / 2, mass / c.area_per_node, RADIUS)
     mat = _quick_damping(mat.replace(node_gravity=True, node_mass=mass), n, omega)
     sim = engines.build(Scene(top, mat, pins=pinned), engine, options)
     if not _settle(sim, None, 200.0):
@@ -192,15 +195,17 @@ def _pressure(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, f
     return w0, k_coef * RADIUS * (q * RADIUS / et) ** (1 / 3)
 
 
-def _point_load(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, float]:
+def _point_load(
+    n: int, engine: str, options: Mapping[str, Any], sag: float = 0.05
+) -> tuple[float, float]:
     top, pinned = _circular(n)
     mat = _membrane_material()
     c = homogenise(top, mat)
     coef = point_load_coefficient()
-    force = c.youngs_x * RADIUS * (0.05 / coef) ** 3
+    force = c.youngs_x * RADIUS * (sag / coef) ** 3
     forces = np.zeros((top.n_nodes, 3))
     forces[_centre(top), 2] = -force
-    omega = _membrane_omega(c.youngs_x * 0.05**2 / 2, c.areal_density, RADIUS)
+    omega = _membrane_omega(c.youngs_x * sag**2 / 2, c.areal_density, RADIUS)
     sim = engines.build(Scene(top, _quick_damping(mat, n, omega), pins=pinned), engine, options)
     if not _settle(sim, forces, 300.0):
         raise SimulationError("the point-loaded membrane did not come to rest")
@@ -221,6 +226,20 @@ def _profile(sim, pinned: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     if ring.sum() < 4:
         raise SimulationError(f"{n} cells: too coarse for the fit (under 4 nodes)")
     return r[ring], -(sim.state().node_positions[ring, 2] - p0[ring, 2])
+
+
+def _exponent(run: Callable[..., tuple[float, float]]):
+    """The exponent of a cube-root law measured: the case run at loads 1 and 8 (sags of 2.5
+    and 5 % of a), log(w2 / w1) / log 8, against 1/3."""
+
+    def measure(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, float]:
+        (w1, t1), (w2, t2) = (run(n, engine, options, sag=sag) for sag in (0.025, 0.05))
+        # Each run's simulated / theory is the deflection over load^(1/3) (the pressure's
+        # theory is w0 itself; the point load's constant C has F^(1/3) divided out), so the
+        # exponent is 1/3 plus how that ratio moves with the load.
+        return math.log((w2 / t2) / (w1 / t1)) / math.log(8.0) + 1 / 3, 1 / 3
+
+    return measure
 
 
 PRESTRAIN = 0.01
@@ -318,16 +337,29 @@ def _pad_bending(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float
     return _cantilever_run(top, base, c, n, engine, options)
 
 
-def _patch(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, float]:
+@functools.lru_cache(maxsize=16)
+def _patch_run(n: int, engine: str, options_json: str):
+    """The three patch tests once per resolution and engine, for the three patch cases."""
+    import springmesh as sm
     from springmesh.calibration.patch import measure
 
     mat = _membrane_material()
     params = dict(spacing=0.1, diagonal_factor=0.5)
-    import springmesh as sm
-
     closed = homogenise(sm.grid((6, 6), **params), mat)
-    r = measure("grid", params, mat, n, 0.002 * closed.youngs_x, engine, options)
-    return r.membrane_stiffness_x, closed.youngs_x
+    opts = json.loads(options_json)
+    return measure("grid", params, mat, n, 0.002 * closed.youngs_x, engine, opts), closed
+
+
+def _patch(which: str):
+    def run(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, float]:
+        r, closed = _patch_run(n, engine, json.dumps(dict(options), sort_keys=True))
+        return {
+            "youngs": (r.membrane_stiffness_x, closed.youngs_x),
+            "poisson": (r.poisson, closed.poisson),
+            "shear": (r.shear_stiffness, closed.shear),
+        }[which]
+
+    return run
 
 
 FOPPL = "Föppl's membrane equations for moderate rotations (Föppl 1907)"
@@ -337,13 +369,23 @@ CASES: dict[str, Case] = {
         Case("patch", "free patch in uniaxial tension", "E·t along x [N/m]",
              "lattice homogenisation (Cauchy-Born), springmesh.calibration.homogenise",
              "a strip 4 widths long, gauge in its middle quarter; small strain (0.2 %)",
-             _patch),
+             _patch("youngs")),
+        Case("patch_poisson", "free patch in uniaxial tension", "ν_xy",
+             "lattice homogenisation (Cauchy-Born)",
+             "the same strip: -ε_yy / ε_xx in the gauge", _patch("poisson")),
+        Case("patch_shear", "free patch in pure shear", "G·t [N/m]",
+             "lattice homogenisation (Cauchy-Born)",
+             "a square, tangential tractions on its four edges, gauge in its middle half",
+             _patch("shear")),
         Case("pressure", "clamped circular membrane, uniform load", "centre deflection [m]",
              "Hencky, H. (1915), Über den Spannungszustand in kreisrunden Platten mit "
              "verschwindender Biegungssteifigkeit, Z. Math. Phys. 63, 311-317; K(ν) "
              "computed here from " + FOPPL + " (K(0.3) = 0.653, Hencky's value)",
              "no pretension, no bending stiffness, a vertical (dead) load, w0 = 5 % of a",
              _pressure, TARGET),
+        Case("pressure_law", "clamped circular membrane, uniform load: the cube-root law",
+             "exponent of w0 against q", "Hencky (1915): w0 ∝ q^(1/3)",
+             "loads 1 and 8 (w0 = 2.5 and 5 % of a)", _exponent(_pressure), TARGET),
         Case("point_load", "clamped circular membrane, central force",
              "C of w = C a (F / (E t a))^(1/3) (1 - (r/a)^(2/3))",
              "Schwerin, E. (1929), Über Spannungen und Formänderungen kreisringförmiger "
@@ -353,6 +395,9 @@ CASES: dict[str, Case] = {
              "deflections over 2.5 spacings < r < 0.7 a (the lattice does not resolve the "
              "singular tension at the load)", _point_load,
              TARGET),
+        Case("point_load_law", "clamped circular membrane, central force: the F^(1/3) law",
+             "exponent of the fitted profile against F", "Schwerin (1929): w ∝ F^(1/3)",
+             "forces 1 and 8 (w0 = 2.5 and 5 % of a)", _exponent(_point_load), TARGET),
         Case("pretension", "pretensioned circular membrane, central force",
              "F / (2π T): the slope of w against -ln r [m]",
              "linear membrane theory: T ∇²w = -F δ, w = F / (2π T) ln(a / r)",
