@@ -573,3 +573,51 @@ def test_fit_property_a_bad_curve_is_one_line(rows):
             read_curve(path)
         except ParameterError as e:
             assert "\n" not in str(e)
+
+
+_VIEW_OPTION = st.one_of(
+    st.tuples(st.just("--cells"), _NUM, _NUM),
+    st.tuples(st.just("--size"), _NUM, _NUM),
+    st.tuples(st.sampled_from(["--spacing", "--layers", "--cube-mass", "--cube-edge", "--port",
+                               "--duration", "--steps", "--k", "--c", "--node-mass"]), _NUM),
+    st.tuples(st.sampled_from(["--host"]), st.sampled_from(["127.0.0.1", "0.0.0.0", "::1",
+                                                            "localhost", "example.org", ""])),
+    st.tuples(st.sampled_from(["--grasp"]), st.sampled_from(["robotiq-2f85", "nope", ""])),
+    st.tuples(st.sampled_from(["--engine"]), st.sampled_from(["physx", "msd", "mujoco", "x"])),
+    st.tuples(st.sampled_from(["--screenshot", "--record"]),
+              st.sampled_from(["shot.png", "clip.mp4", "x.jpg", "no/such/dir/x.png", ""])),
+)  # fmt: skip
+
+
+@_CAMPAIGN
+@given(st.sampled_from(["grid", "beehive", "multilayer"]), st.lists(_VIEW_OPTION, max_size=4))
+def test_view_property_bad_options_are_refused_before_a_server_starts(kind, options):
+    """Every option is checked before the viewer's server would start: the property runs
+    with the viewer replaced by a stand-in that only records what reached it."""
+    import contextlib
+    import io as stdio
+    import tempfile
+    from unittest import mock
+
+    reached = []
+
+    class StandIn:
+        def __init__(self, config, **kw):
+            reached.append(config)
+            raise SystemExit(0)  # what it was given is all this test wants
+
+    with tempfile.TemporaryDirectory() as tmp, _small_node_limit():
+        args = ["view", kind, "--port", "0"]
+        for o in options:
+            if o[0] in ("--screenshot", "--record") and o[1]:
+                o = (o[0], os.path.join(tmp, o[1]))
+            args += list(o)
+        err = stdio.StringIO()
+        with mock.patch("springmesh.viewer.app.ViewerApp", StandIn), \
+                contextlib.redirect_stderr(err), contextlib.suppress(SystemExit):  # fmt: skip
+            code = main(args)
+            assert code == 2, (args, err.getvalue())
+            lines = err.getvalue().strip().splitlines()
+            assert len(lines) == 1 and lines[0].startswith("springmesh: error:"), (args, lines)
+    for config in reached:  # what reached the viewer builds
+        config.scene()

@@ -111,12 +111,20 @@ def view(
 
         preset(grasp)  # refused before the server starts
         engine_opts = grasp_options(engine, engine_opts)  # what the engine needs to hold it
+    from springmesh import io
+
+    # The capture files are checked before the server starts, not when the run ends.
+    if screenshot is not None:
+        io.check_writable(screenshot, (".png",), "screenshot")
+    if record is not None:
+        io.check_writable(record, (".mp4",), "record")
     config = ViewerConfig(
         kind=str(kind), cells=cells, size=size, spacing=spacing, layers=layers,
         material=DEFAULT_MATERIAL.replace(**material), cube_mass=cube_mass, cube_edge=cube_edge,
         engine=engine, options=checked_engine_options(engine, engine_opts),
     )  # fmt: skip
-    app = ViewerApp(config, host=host, port=port, lite=lite)  # a bad value raises here
+    config.scene()  # every value checked before a server starts
+    app = ViewerApp(config, host=host, port=port, lite=lite)
     try:
         if grasp is not None:
             app.start_grasp(grasp, 0.10)
