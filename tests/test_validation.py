@@ -621,3 +621,52 @@ def test_view_property_bad_options_are_refused_before_a_server_starts(kind, opti
             assert len(lines) == 1 and lines[0].startswith("springmesh: error:"), (args, lines)
     for config in reached:  # what reached the viewer builds
         config.scene()
+
+
+_JSONISH = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.integers(-10**20, 10**20), st.floats(),
+              st.text(max_size=8), st.sampled_from(["grid", "msd", "axial", "k", "d_mean"])),
+    lambda inner: st.one_of(st.lists(inner, max_size=3),
+                            st.dictionaries(st.text(max_size=6), inner, max_size=3)),
+    max_leaves=12,
+)  # fmt: skip
+_SECTION = st.sampled_from(["study", "topology", "material", "load", "engine", "stop", "vary"])
+
+
+@_CAMPAIGN
+@given(st.dictionaries(_SECTION, st.one_of(_JSONISH, st.dictionaries(
+    st.sampled_from(["name", "measure", "samples", "kind", "cells", "k", "mass", "edge",
+                     "options", "max_time", "material.k", "load.mass", "spacing"]),
+    _JSONISH, max_size=4)), max_size=4))  # fmt: skip
+def test_sweep_parse_property_a_study_or_its_error(data):
+    """The Python API under the CLI: any tables give a checked Study or a ParameterError."""
+    from springmesh.sweep import parse
+
+    data.setdefault("topology", {"cells": [2, 2]})
+    with _small_node_limit():
+        try:
+            parse(data)
+        except ParameterError as e:
+            assert "\n" not in str(e)
+
+
+@_CAMPAIGN
+@given(st.dictionaries(st.sampled_from(["youngs", "thickness", "poisson", "density", "bending"]),
+                       st.one_of(st.floats(), st.integers(-5, 5), st.text(max_size=3),
+                                 st.none(), st.booleans()), max_size=5),
+       st.dictionaries(st.sampled_from(["size", "thickness", "cells", "layers", "punch",
+                                        "node_mass", "radius_factor"]),
+                       st.one_of(st.floats(), st.integers(-5, 100), st.text(max_size=3)),
+                       max_size=4))  # fmt: skip
+def test_calibration_constructors_property(target, setup):
+    from springmesh.calibration import Target
+    from springmesh.calibration.fit import Indentation
+
+    for make, kw, base in (
+        (Target, target, dict(youngs=1e6, thickness=1e-3, poisson=0.3, density=1e3)),
+        (Indentation, setup, {}),
+    ):
+        try:
+            make(**{**base, **kw})
+        except ParameterError as e:
+            assert "\n" not in str(e)

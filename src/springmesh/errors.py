@@ -17,7 +17,13 @@ class ParameterError(SpringmeshError, ValueError):
         self.name = name
         self.value = value
         self.allowed = allowed
-        super().__init__(f"invalid {name}={value!r}: {allowed}")
+        # One line, always: a name the user typed (a study's key) may hold a newline.
+        super().__init__(f"invalid {_one_line(name)}={value!r}: {_one_line(allowed)}")
+
+
+def _one_line(text: Any) -> str:
+    text = str(text)
+    return text if text.isprintable() else text.encode("unicode_escape").decode("ascii")
 
 
 class SimulationError(SpringmeshError, RuntimeError):

@@ -46,8 +46,10 @@ class Target:
         check_positive("youngs", self.youngs)
         check_positive("thickness", self.thickness)
         check_positive("density", self.density)
-        nu = float(self.poisson)
-        if not (-1.0 < nu <= 0.5) or isinstance(self.poisson, bool):
+        from springmesh.errors import check_real
+
+        nu = check_real("poisson", self.poisson)
+        if not -1.0 < nu <= 0.5:
             raise ParameterError("poisson", self.poisson, "must be in (-1, 0.5] (isotropic)")
         if self.bending is not None:
             check_positive("bending", self.bending)

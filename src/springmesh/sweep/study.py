@@ -274,7 +274,10 @@ def resolve_inputs(study: Study, varied: Mapping[str, Any]) -> dict[str, Any]:
 
     sections = {s: dict(v) for s, v in study.base.items()}
     sections["engine"].setdefault("name", DEFAULT_ENGINE)
-    sections["engine"]["options"] = dict(sections["engine"].get("options", {}))
+    options = sections["engine"].get("options", {})
+    if not isinstance(options, Mapping):
+        raise ParameterError("engine.options", options, "must be a table [engine.options]")
+    sections["engine"]["options"] = dict(options)
     for key, value in varied.items():
         section, _, param = key.partition(".")
         if section == "engine" and param != "name":
@@ -283,9 +286,9 @@ def resolve_inputs(study: Study, varied: Mapping[str, Any]) -> dict[str, Any]:
             sections[section][param] = value
     engine = sections["engine"]
     _known(engine, "engine", ("name", "options"))
+    if not isinstance(engine["name"], str):
+        raise ParameterError("engine.name", engine["name"], "must be one of " + ", ".join(ENGINES))
     check_choice("engine.name", engine["name"], ENGINES)
-    if not isinstance(engine["options"], Mapping):
-        raise ParameterError("engine.options", engine["options"], "must be a table")
     fields = [f.name for f in dataclasses.fields(engine_module(engine["name"]).Options)]
     for key, value in engine["options"].items():
         if key not in fields:
