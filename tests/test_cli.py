@@ -101,7 +101,7 @@ def test_engines_lists_each_engine_with_its_capabilities(capsys):
     rows = json.loads(out)
     assert code == 0 and [r["engine"] for r in rows] == list(ENGINES)
     physx = rows[0]
-    assert physx["options"] == {"profile": "unity"} and physx["version"]
+    assert physx["options"] == {"profile": "unity", "spring_joint": "distance"} and physx["version"]
     assert {"runtime-edits", "kinematic-bodies", "tearing"} <= set(physx["capabilities"])
     for row in rows:
         assert row["capabilities"] == list(engine_module(row["engine"]).CAPABILITIES)
@@ -114,7 +114,10 @@ def test_simulate_names_its_engine_and_options(capsys):
     )  # fmt: skip
     d = json.loads(out)
     assert code == 0
-    assert d["engine"] == "physx" and d["engine_options"] == {"profile": "accurate"}
+    assert d["engine"] == "physx" and d["engine_options"] == {
+        "profile": "accurate",
+        "spring_joint": "distance",
+    }
     assert d["contact_force"] > 0 and d["d_mean"] > 0
 
 

@@ -170,7 +170,10 @@ def test_grasp_command_writes_video_and_json(tmp_path, capsys):
     assert code == 0, err
     d = json.loads(stdout)
     assert d["gripper"] == "onrobot-rg2"
-    assert (d["engine"], d["options"]) == ("physx", {"profile": "unity"})
+    assert (d["engine"], d["options"]) == (
+        "physx",
+        {"profile": "unity", "spring_joint": "distance"},
+    )
     for key in ("lift_commanded", "lift_achieved", "slip", "peak_contact_force"):
         assert isinstance(d[key], float)
     assert d["lift_achieved"] >= 0.8 * d["lift_commanded"]

@@ -158,10 +158,10 @@ def test_a_load_that_falls_through_is_not_reported_as_a_measurement():
     assert not result.settled and "fell through" in result.reason
 
 
-def _centre_node_sag(material, profile="unity"):
+def _centre_node_sag(material, profile="unity", spring_joint="distance"):
     """Static sag of the one free node of a 2 x 2-cell grid (8 links to fixed neighbours)."""
     top = sm.grid((2, 2))
-    sim = build(Scene(top, material), options={"profile": profile})
+    sim = build(Scene(top, material), options={"profile": profile, "spring_joint": spring_joint})
     run = run_until_rest(sim, RestCriterion(max_time=20))
     assert run.settled, run.reason
     return top, -(sim.state().node_positions[4, 2] - top.positions[4, 2])
@@ -213,3 +213,29 @@ def test_a_link_too_stiff_for_physx_says_so_in_the_result():
     result, _ = run_scene(Scene(top, soft, (Box(edge=1.0, mass=1.0),)), "physx", None,
                           RestCriterion(max_time=20))  # fmt: skip
     assert result.diagnostics["warnings"] == [] and "under-delivers" not in result.reason
+
+
+def test_the_d6_spring_joint_is_the_same_linear_spring_without_the_dead_band():
+    """D6 linear drives towards the start offset: k (d - d0), with no tolerance band."""
+    mat = sm.Material(spring_model="unity", node_gravity=True, node_mass=1.0,
+                      freeze_rotation=True, tolerance=0.0, c=2.0)  # fmt: skip
+    top, sag = _centre_node_sag(mat, "accurate", "d6")
+    k, _ = mat.link_coefficients(top)
+    assert sag == pytest.approx(9.81 / k[(top.links == 4).any(axis=1)].sum(), rel=0.01)
+
+
+def test_the_d6_spring_joint_holds_the_paper_s_cube_where_the_distance_joint_loses_it():
+    from springmesh.reproduce.protocol import Case, run_case
+
+    lost = run_case(Case("sj-unity", 10, 10.0, 4.0, options={"profile": "unity"}))
+    held = run_case(Case("sj-unity", 10, 10.0, 4.0,
+                         options={"profile": "accurate", "spring_joint": "d6"}))  # fmt: skip
+    assert "fell through" in lost["reason"]
+    assert held["settled"] and abs(held["oracle_rel_err"]) < 0.02, held["reason"]
+
+
+def test_a_bad_spring_joint_is_refused_by_name():
+    from springmesh.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="spring_joint"):
+        build(Scene(sm.grid((2, 2)), sm.Material()), options={"spring_joint": "hinge"})

@@ -33,7 +33,7 @@ def _store_experiments(out, options, small):
     (out / "experiments").mkdir(exist_ok=True)
     for name, result in small.items():
         record = {"inputs": experiment_inputs(name, "physx", options), "result": result}
-        path = out / "experiments" / f"{name}_physx-{options['profile']}.json"
+        path = out / "experiments" / f"{name}_physx-{options['profile']}-distance.json"
         path.write_text(json.dumps(record))
 
 
@@ -87,8 +87,10 @@ def test_csv_has_every_case_and_the_required_columns(tiny_run):
     for col in ("joint", "cells", "cube_mass", "cube_edge", "d_mean", "k_eq", "settled",
                 "wall_time", "engine", "engine_options"):  # fmt: skip
         assert col in rows[0]
-    assert {(r["engine"], r["engine_options"]) for r in rows} == {("physx", "profile=unity")}
-    assert all(r["id"].endswith("_physx-unity") for r in rows)
+    assert {(r["engine"], r["engine_options"]) for r in rows} == {
+        ("physx", "profile=unity spring_joint=distance")
+    }
+    assert all(r["id"].endswith("_physx-unity-distance") for r in rows)
     settled = [r for r in rows if r["settled"] == "True"]
     assert settled, "no case settled"
     for r in settled:
@@ -131,12 +133,12 @@ def test_report_names_the_engine_run(tiny_run):
     _, report_path, fig4 = tiny_run
     text = report_path.read_text()
     version = describe("physx")["version"]
-    assert f"Engine: physx (profile=unity), sapien {version}" in text
+    assert f"Engine: physx (profile=unity, spring_joint=distance), sapien {version}" in text
     assert "Solver: PGS, 6/1 iterations" in text
-    assert "median physx (profile=unity) error against the oracle" in text
-    assert "| b (physx (profile=unity)) | b (oracle) |" in text
-    assert "D_mean physx (profile=unity) [m]" in text  # Section 5
-    assert "Configurable Joints; physx (profile=unity)." in text  # Fig. 3
+    assert "median physx (profile=unity, spring_joint=distance) error against the oracle" in text
+    assert "| b (physx (profile=unity, spring_joint=distance)) | b (oracle) |" in text
+    assert "D_mean physx (profile=unity, spring_joint=distance) [m]" in text  # Section 5
+    assert "Configurable Joints; physx (profile=unity, spring_joint=distance)." in text  # Fig. 3
     assert "PhysX error" not in text and "b (PhysX)" not in text
     # Fig. 4: one row per engine run, named by its label, with its final sags.
     f4 = _table_rows(_section(text, "Fig. 4"))
@@ -146,8 +148,8 @@ def test_report_names_the_engine_run(tiny_run):
             f"{run['configurable']['final']:.2f}",
         ]
     assert {run["label"] for run in fig4["runs"]} == {
-        "physx (profile=unity)",
-        "physx (profile=accurate)",
+        "physx (profile=unity, spring_joint=distance)",
+        "physx (profile=accurate, spring_joint=distance)",
     }
 
 
@@ -161,8 +163,11 @@ def test_other_engine_options_are_a_separate_run(tiny_run, tmp_path, monkeypatch
     uni = [Case(a.joint, a.cells, a.cube_mass, a.cube_edge, a.scale) for a in acc]
     assert all(u in TINY for u in uni)  # the same cases with the default (unity) options
     for a, u in zip(acc, uni, strict=True):
-        assert a.id != u.id and a.id.endswith("_physx-accurate")
-        assert a.inputs() != u.inputs() and a.inputs()["engine_options"] == ACCURATE
+        assert a.id != u.id and a.id.endswith("_physx-accurate-distance")
+        assert a.inputs() != u.inputs() and a.inputs()["engine_options"] == {
+            **ACCURATE,
+            "spring_joint": "distance",
+        }
     # A unity record where the accurate case's record would be is not taken for it.
     shutil.copy(out / "cases" / f"{uni[0].id}.json", out / "cases" / f"{acc[0].id}.json")
     assert protocol.load_done(acc[0], out) is None
@@ -180,16 +185,20 @@ def test_other_engine_options_are_a_separate_run(tiny_run, tmp_path, monkeypatch
     with open(out / "cases.csv") as f:
         rows = list(csv.DictReader(f))
     assert sorted(r["id"] for r in rows) == sorted(a.id for a in acc)
-    assert {(r["engine"], r["engine_options"]) for r in rows} == {("physx", "profile=accurate")}
+    assert {(r["engine"], r["engine_options"]) for r in rows} == {("physx", "profile=accurate spring_joint=distance")}
     text = path.read_text()
-    assert "Engine: physx (profile=accurate), sapien" in text
+    assert "Engine: physx (profile=accurate, spring_joint=distance), sapien" in text
     assert "Solver: TGS, 32/4 iterations" in text
-    assert "median physx (profile=accurate) error against the oracle" in text
-    assert "| b (physx (profile=accurate)) | b (oracle) |" in text
+    assert "median physx (profile=accurate, spring_joint=distance) error against the oracle" in text
+    assert "| b (physx (profile=accurate, spring_joint=distance)) | b (oracle) |" in text
     before, _, rest = text.split("## Fig. 4")[0].partition("## Engines side by side")
     side, _, after = rest.partition("\n## ")
-    assert "physx (profile=unity)" not in before + after  # the tables are the accurate run's
-    assert "physx (profile=unity)" in side  # the unity records are set beside it, there only
+    assert (
+        "physx (profile=unity, spring_joint=distance)" not in before + after
+    )  # the tables are the accurate run's
+    assert (
+        "physx (profile=unity, spring_joint=distance)" in side
+    )  # the unity records are set beside it, there only
 
 
 def test_report_refuses_rows_of_several_engine_runs(tmp_path):

@@ -45,15 +45,24 @@ PROFILES = {
 }
 
 
+SPRING_JOINTS = ("distance", "d6")
+
+
 @dataclasses.dataclass(frozen=True)
 class Options(EngineOptions):
     """PhysX options: the solver ``profile`` ("unity": the original's PGS 6/1 and sleeping;
-    "accurate": TGS 32/4, no sleeping)."""
+    "accurate": TGS 32/4, no sleeping), and how Unity's Spring Joint is built
+    (``spring_joint``): "distance", the original's distance joint with coincident anchors
+    (off the parent's centre), or "d6", a D6 joint with both anchors at the node centres and
+    linear drives towards the start offset: the same spring k (d - d0) beyond the dead band,
+    which PGS solves (docs/engine.md), without the tolerance's dead band."""
 
     profile: str = "unity"
+    spring_joint: str = "distance"
 
     def __post_init__(self) -> None:
         check_choice("profile", self.profile, tuple(PROFILES))
+        check_choice("spring_joint", self.spring_joint, SPRING_JOINTS)
 
 
 def version() -> str:

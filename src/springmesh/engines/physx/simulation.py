@@ -142,6 +142,7 @@ class PhysxSimulation:
         active = ~(fixed[top.links[:, 0]] & fixed[top.links[:, 1]])
         joints = []
         unity_range = links.spring_range(mat)  # the force law's [lo, hi]
+        d6_springs = self.options.spring_joint == "d6"
         if mat.joint == "configurable":
             ks, cs = mat.angular_coefficients(top)
             limit = top.spacing if mat.linear_limit is None else mat.linear_limit
@@ -149,7 +150,17 @@ class PhysxSimulation:
             a, b = (int(x) for x in top.links[li])
             child, parent = self.nodes[a], self.nodes[b]
             offset = sapien.Pose(pos[a] - pos[b])  # A's start centre in B's frame
-            if mat.joint == "spring":
+            if mat.joint == "spring" and mat.spring_model == "unity" and d6_springs:
+                # Anchors at both centres, the start offset as the drive's target: PGS solves
+                # this where the off-centre anchors of the distance joint defeat it.
+                j = px.PhysxDriveComponent(child)
+                j.set_parent(parent)
+                j.set_pose_in_child(sapien.Pose())
+                j.set_pose_in_parent(sapien.Pose())
+                j.set_drive_target(offset)
+                for axis in "xyz":
+                    getattr(j, f"set_drive_property_{axis}")(k[li], c[li], mode="force")
+            elif mat.joint == "spring":
                 j = px.PhysxDistanceJointComponent(child)
                 j.set_parent(parent)
                 if mat.spring_model == "unity":
