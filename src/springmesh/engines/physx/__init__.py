@@ -76,6 +76,8 @@ def settings(options: Options) -> str:
         f"{'TGS' if p.tgs else 'PGS'}, {p.position_iterations}/{p.velocity_iterations} "
         f"iterations, sleep threshold {p.sleep_threshold:g}"
     )
+    if options.spring_joint == "d6":
+        s += "; Unity's Spring Joints as D6 linear drives (anchors at the node centres)"
     return s + (": the original project's settings" if options.profile == "unity" else "")
 
 
