@@ -185,7 +185,9 @@ def test_other_engine_options_are_a_separate_run(tiny_run, tmp_path, monkeypatch
     with open(out / "cases.csv") as f:
         rows = list(csv.DictReader(f))
     assert sorted(r["id"] for r in rows) == sorted(a.id for a in acc)
-    assert {(r["engine"], r["engine_options"]) for r in rows} == {("physx", "profile=accurate spring_joint=distance")}
+    assert {(r["engine"], r["engine_options"]) for r in rows} == {
+        ("physx", "profile=accurate spring_joint=distance")
+    }
     text = path.read_text()
     assert "Engine: physx (profile=accurate, spring_joint=distance), sapien" in text
     assert "Solver: TGS, 32/4 iterations" in text
