@@ -173,9 +173,10 @@ def test_a_small_study_end_to_end_on_ray(local_ray, tmp_path):
         assert r["springmesh_version"] and r["engine_version"] and r["numpy_version"]
         assert r["contact_force"] == pytest.approx(9.81 * c.varied["load.mass"], rel=0.02)
         assert abs(r["oracle_rel_err"]) < 0.03  # 4 cells: the contact penalties differ
-    # Deterministic: the worker's answer is the one a direct run gives.
+    # The worker's answer is the one a direct run gives, to the solver's tolerance: a Ray
+    # worker runs msd's kernels on one thread, and a sum over other threads rounds otherwise.
     direct = case_mod.run(st.cases()[1].inputs)
-    assert direct["d_mean"] == rows[1]["d_mean"]
+    assert direct["d_mean"] == pytest.approx(rows[1]["d_mean"], rel=1e-5)
     # Stiffer links sag less; a heavier load sags more.
     assert rows[2]["d_mean"] < rows[0]["d_mean"] < rows[1]["d_mean"]
     csv_lines = (out / "results.csv").read_text().splitlines()
@@ -301,7 +302,7 @@ def test_reproduce_runs_on_ray_with_the_same_records(local_ray, tmp_path):
     assert [r["id"] for r in rows] == [c.id for c in cases]
     assert all(r["settled"] for r in rows)
     local = protocol.run_cases(cases, tmp_path / "local", workers=1, progress=False)
-    assert [r["d_mean"] for r in local] == [r["d_mean"] for r in rows]
+    assert [r["d_mean"] for r in local] == pytest.approx([r["d_mean"] for r in rows], rel=1e-5)
 
 
 def test_the_studies_sources_are_checked():
