@@ -280,16 +280,20 @@ def _frequency(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, 
     rho = t / (2 * (2.0 * side) ** 2)  # f = sqrt(T / (2 rho)) / L = 2 Hz
     mat = base.replace(node_mass=rho * c.area_per_node, c=0.0)
     sim = engines.build(Scene(top, mat), engine, options)
-    centre = _centre(top)
+    # The fundamental mode's shape. On a square grid under uniform tension the discrete sine
+    # is an exact mode of the lattice too, so a load of this shape excites it alone, and the
+    # displacements' projection on it is that mode's coordinate, whatever else moves.
+    p = top.positions[:, :2] - top.positions[:, :2].min(axis=0)
+    shape = np.sin(np.pi * p[:, 0] / side) * np.sin(np.pi * p[:, 1] / side)
     forces = np.zeros((top.n_nodes, 3))
-    forces[:, 2] = -0.001 * t * c.area_per_node  # a small uniform load: mostly mode (1, 1)
+    forces[:, 2] = -0.001 * t * c.area_per_node * shape
     sim.set_node_forces(forces)
     sim.step(200)  # not to rest (no damping): the release below starts from here
     sim.set_node_forces(None)
     z = []
     for _ in range(400):  # 4 s: 8 periods
         sim.step(1)
-        z.append(sim.state().node_positions[centre, 2])
+        z.append(float(shape @ sim.state().node_positions[:, 2]))
     z = np.asarray(z) - np.mean(z)
     up = np.flatnonzero((z[:-1] < 0) & (z[1:] >= 0))
     # Crossing times by linear interpolation between steps.
@@ -406,8 +410,9 @@ CASES: dict[str, Case] = {
         Case("frequency", "square pretensioned membrane, free vibration",
              "fundamental frequency [Hz]",
              "the wave equation on a square: f11 = sqrt(T / (2 ρ_A)) / L",
-             "isotropic prestrain 1 %, edges fixed, released from a small uniform load, "
-             "undamped links; upward zero crossings of the centre over 4 s", _frequency,
+             "isotropic prestrain 1 %, edges fixed, released from a small load of the "
+             "mode's own shape, undamped links; upward zero crossings of the mode's "
+             "coordinate (the displacements projected on it) over 4 s", _frequency,
              TARGET),
         Case("cantilever", "Configurable Joint sheet held by one edge",
              "tip deflection [m]",
