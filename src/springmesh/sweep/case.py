@@ -18,6 +18,19 @@ import numpy as np
 from springmesh.errors import ParameterError, SimulationError, SpringmeshError
 
 
+def named(section: str, make: Callable[[], Any]) -> Any:
+    """Run ``make``; a ParameterError from it names its key inside ``section`` (a study's
+    dotted key: ``material.k``)."""
+    try:
+        return make()
+    except ParameterError as e:
+        if e.name.startswith(section):
+            raise
+        raise ParameterError(f"{section}.{e.name}", e.value, e.allowed) from None
+    except SpringmeshError as e:
+        raise ParameterError(section, "...", str(e)) from None
+
+
 def build_topology(params: Mapping[str, Any]):
     """A case's topology from its parameters (as :func:`study.resolve_inputs` spells them)."""
     from springmesh.topology.lattice import BUILDERS
@@ -34,13 +47,12 @@ def build_scene(inputs: Mapping[str, Any], topology: Any = None):
     """The Scene of a case (``topology``: already built, to skip building it again)."""
     from springmesh.material import Material
     from springmesh.scene import Box, Scene
-    from springmesh.sweep.study import _named
 
     top = topology if topology is not None else build_topology(inputs["topology"])
-    mat = _named("material", lambda: Material().replace(**inputs["material"]))
+    mat = named("material", lambda: Material().replace(**inputs["material"]))
     load = inputs["load"]
-    mass = _named("load", lambda: _mass(load["mass"]))
-    objects = (_named("load", lambda: Box(edge=load["edge"], mass=mass)),) if mass > 0 else ()
+    mass = named("load", lambda: _mass(load["mass"]))
+    objects = (named("load", lambda: Box(edge=load["edge"], mass=mass)),) if mass > 0 else ()
     return Scene(top, mat, objects)
 
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from springmesh.errors import ParameterError, SpringmeshError, check_choice, check_int
+from springmesh.sweep.case import named as _named
 
 CASE_FORMAT = 1  # bump when a case's meaning changes: stored records stop matching
 MAX_CASES = 1_000_000
@@ -370,18 +371,6 @@ def _stop(table: Mapping[str, Any]) -> dict[str, Any]:
     _known(table, "stop", keys)
     crit = _named("stop", lambda: RestCriterion(**table))
     return dataclasses.asdict(crit)
-
-
-def _named(section: str, make: Any) -> Any:
-    """Run ``make``; a ParameterError from it names its key inside ``section``."""
-    try:
-        return make()
-    except ParameterError as e:
-        if e.name.startswith(section):
-            raise
-        raise ParameterError(f"{section}.{e.name}", e.value, e.allowed) from None
-    except SpringmeshError as e:
-        raise ParameterError(section, "...", str(e)) from None
 
 
 def check(study: Study) -> None:
