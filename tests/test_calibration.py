@@ -354,3 +354,12 @@ def test_a_bad_indentation_file_is_one_line_and_exit_2(tmp_path, capsys, text, n
     assert main(["calibrate", "--fit", str(path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and needle in err, err
+
+
+def test_material_measure_also_measures_the_bending_stiffness(capsys):
+    args = ["material", "grid", "--joint", "configurable", "--k", "1000", "--spacing", "0.05",
+            "--diagonal-factor", "0.5", "--measure", "--width", "20", "--json"]  # fmt: skip
+    assert main(args) == 0
+    d = json.loads(capsys.readouterr().out)
+    # A 20-cell cantilever is 8 % softer than beam theory (validate's cantilever case).
+    assert d["measured"]["bending_stiffness_x"] == pytest.approx(d["bending_stiffness_x"], rel=0.1)

@@ -304,7 +304,7 @@ def _frequency(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, 
     return float(f_sim), math.sqrt(t / (2 * rho)) / side
 
 
-def _cantilever_run(
+def cantilever_tip(
     top: Topology, base: Material, c: Continuum, n: int, engine: str, options: Mapping[str, Any]
 ) -> tuple[float, float]:
     """``top`` held along x = min under gravity, loaded for a tip deflection of 1 % of its
@@ -328,7 +328,7 @@ def _cantilever(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float,
     top = sm.grid((n, n), size=(1.0, 1.0), diagonal_factor=0.5)
     base = Material(joint="configurable", k=1000.0, node_mass=0.01, fixed="edge-xmin")
     c = homogenise(sm.grid((6, 6), spacing=top.spacing, diagonal_factor=0.5), base)
-    return _cantilever_run(top, base, c, n, engine, options)
+    return cantilever_tip(top, base, c, n, engine, options)
 
 
 def _pad_bending(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, float]:
@@ -338,7 +338,7 @@ def _pad_bending(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float
     top = sm.multilayer((n, n), size=(1.0, 1.0), **kw)
     base = Material(k=1000.0, node_mass=0.01, fixed="edge-xmin", **AXIAL)
     c = homogenise(sm.multilayer((6, 6), spacing=top.spacing, **kw), base)
-    return _cantilever_run(top, base, c, n, engine, options)
+    return cantilever_tip(top, base, c, n, engine, options)
 
 
 @functools.lru_cache(maxsize=16)

@@ -40,8 +40,8 @@ def material(
 ) -> None:
     """The continuum constants of a lattice and material: membrane stiffness E·t along x, y and
     45°, Poisson's ratio, shear stiffness, areal density, bending stiffness, anisotropy. By
-    lattice homogenisation; with --measure also by uniaxial and shear tests of free patches
-    on an engine (docs/calibration.md)."""
+    lattice homogenisation; with --measure also by uniaxial and shear tests of free patches,
+    and a cantilever for the bending stiffness, on an engine (docs/calibration.md)."""
     from springmesh.calibration import homogenise
     from springmesh.material import Material
 
@@ -75,6 +75,17 @@ def material(
             "shear_stiffness": r.shear_stiffness,
             "settled": r.settled,
         }
+        if c.bending_x > 0:  # a cantilever of the same lattice under its own weight
+            from springmesh import topology as tp
+            from springmesh.calibration.validate import cantilever_tip
+            from springmesh.engines import precise_options
+
+            strip = tp.build(kind.value, **build, cells=(width, width))
+            held = mat.replace(fixed="edge-xmin")
+            run_opts = precise_options(engine) if opts is None else opts
+            w, w_theory = cantilever_tip(strip, held, homogenise(top, held), width, engine,
+                                         run_opts)  # fmt: skip
+            data["measured"]["bending_stiffness_x"] = c.bending_x * w_theory / w
     data["notes"] = notes
     if as_json:
         emit(data, True)
