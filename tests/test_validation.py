@@ -670,3 +670,16 @@ def test_calibration_constructors_property(target, setup):
             make(**{**base, **kw})
         except ParameterError as e:
             assert "\n" not in str(e)
+
+
+def test_study_and_curve_files_are_capped_like_topology_files(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("SPRINGMESH_MAX_NODES", "1")  # the cap: 400 bytes a node of the limit
+    study, curve = tmp_path / "s.toml", tmp_path / "c.csv"
+    study.write_text("# padding\n" * 100 + "[material]\nk = 5.0\n")
+    curve.write_text("depth,force\n" + "0.001,1\n" * 100)
+    for args in (["sweep", str(study), "--out", str(tmp_path / "o")],
+                 ["calibrate", "--fit", str(curve)]):  # fmt: skip
+        _one_line_exit_2(capsys, args, "more than 400")
+    (tmp_path / "bin.toml").write_bytes(b"\xff\xfe[material]")
+    _one_line_exit_2(capsys, ["sweep", str(tmp_path / "bin.toml"), "--out", str(tmp_path / "o")],
+                     "not a text (UTF-8 TOML) file")  # fmt: skip

@@ -218,12 +218,10 @@ def fit(
 def read_curve(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """(depths [m], forces [N]) from a CSV with a header naming the columns ``depth`` and
     ``force``; lines starting with # are comments. Depths increasing, forces finite."""
+    from springmesh.io import read_text
+
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        reason = getattr(e, "strerror", None) or "is not UTF-8 text"
-        raise ParameterError("fit", str(p), f"cannot be read: {reason}") from None
+    text = read_text(p, "fit", "UTF-8 CSV")
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     rows = list(csv.reader(lines))
     if not rows:

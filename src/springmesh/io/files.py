@@ -117,20 +117,28 @@ def max_file_bytes() -> int:
     return 400 * max_nodes()
 
 
-def _read_json(path: Path, name: str) -> Any:
-    """A JSON file's content, every way it can fail as one ParameterError naming the file."""
+def read_text(path: str | os.PathLike, name: str, what: str = "UTF-8") -> str:
+    """A text file's content, its size capped before it is read (as a topology file's is);
+    every way it can fail is one ParameterError naming the file. ``what``: the kind of text,
+    for the message."""
+    p = Path(path)
     cap = max_file_bytes()
     try:
-        size = path.stat().st_size
+        size = p.stat().st_size
         if size > cap:
-            raise ParameterError(name, str(path), f"is {size:,} bytes, more than {cap:,}")
-        return json.loads(path.read_bytes().decode("utf-8"))
-    except ParameterError:
-        raise
+            raise ParameterError(name, str(p), f"is {size:,} bytes, more than {cap:,}")
+        return p.read_bytes().decode("utf-8")
     except OSError as e:
-        raise ParameterError(name, str(path), f"cannot be read: {e.strerror}") from None
+        raise ParameterError(name, str(p), f"cannot be read: {e.strerror}") from None
     except UnicodeDecodeError:
-        raise ParameterError(name, str(path), "is not a text (UTF-8 JSON) file") from None
+        raise ParameterError(name, str(p), f"is not a text ({what}) file") from None
+
+
+def _read_json(path: Path, name: str) -> Any:
+    """A JSON file's content, every way it can fail as one ParameterError naming the file."""
+    text = read_text(path, name, "UTF-8 JSON")
+    try:
+        return json.loads(text)
     except json.JSONDecodeError as e:
         raise ParameterError(
             name, str(path), f"is not valid JSON ({e.msg}, line {e.lineno})"

@@ -117,12 +117,10 @@ def _draw(study: Study, keys: Sequence[str]) -> list[dict[str, Any]]:
 
 def load(path: str | os.PathLike) -> Study:
     """Read and check a study file; a ParameterError names the key that is wrong."""
+    from springmesh.io import read_text
+
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        reason = getattr(e, "strerror", None) or "is not UTF-8 text"
-        raise ParameterError("study", str(p), f"cannot be read: {reason}") from None
+    text = read_text(p, "study", "UTF-8 TOML")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
