@@ -7,9 +7,10 @@ theory's. Each states its source and its assumptions. Cases:
 
 - ``patch``: uniaxial and shear tests of free patches (calibration.patch) against the
   homogenised E·t, ν and G·t;
-- ``pressure``: an untensioned clamped circular membrane under a uniform load (gravity on
-  the nodes). Centre deflection against Hencky's solution of Föppl's membrane equations,
-  w0 = K(ν) a (q a / E t)^(1/3), K from the equations solved numerically here;
+- ``pressure``: an untensioned clamped circular membrane under a uniform load (a force on
+  every node, as gravity on them would give). Centre deflection against Hencky's solution
+  of Föppl's membrane equations, w0 = K(ν) a (q a / E t)^(1/3), K from the equations solved
+  numerically here;
 - ``point_load``: the same membrane under a central force. At ν = 1/3 Föppl's equations
   have the exact solution N_r = A r^(-2/3), w = C a (F / (E t a))^(1/3) (1 - (r/a)^(2/3)),
   C = 3 / (4π A), A = (9 / 64π²)^(1/3); C is fitted to the deflections away from the load;
@@ -43,7 +44,7 @@ from springmesh import engines
 from springmesh.calibration.homogenise import Continuum, homogenise
 from springmesh.errors import ParameterError, SimulationError
 from springmesh.material import Material
-from springmesh.scene import GRAVITY, Scene
+from springmesh.scene import Scene
 from springmesh.topology import Topology
 
 AXIAL = dict(joint="spring", spring_model="axial", freeze_rotation=True)
@@ -123,6 +124,15 @@ def _settle(sim, forces: np.ndarray | None, max_time: float, tol: float = 1e-6) 
     return settle(sim, lambda p: p - ref, tol, max_time)[1]
 
 
+def _uniform_load(top: Topology, held: np.ndarray, per_node: float) -> np.ndarray:
+    """A downward force ``per_node`` [N] on every free node: a uniform load of per_node / A
+    (the same as gravity on nodes of mass per_node / g, but the nodes keep their own mass,
+    which keeps explicit engines' steps stable)."""
+    forces = np.zeros((top.n_nodes, 3))
+    forces[~np.asarray(held, bool), 2] = -per_node
+    return forces
+
+
 def _circular(n: int, prestrain: float = 0.0) -> tuple[Topology, np.ndarray]:
     """An isotropic grid of n x n cells over [-a, a]², the nodes at r >= a - s/2 pinned
     and the first ring of them moved onto the circle (so the membrane's radius is a). With
@@ -184,12 +194,10 @@ def _pressure(
     k_coef = hencky_coefficient(c.poisson)
     # A load that sags the centre by ``sag`` of the radius: small rotations (Föppl).
     q = et * (sag / k_coef) ** 3 / RADIUS
-    mass = q * c.area_per_node / GRAVITY
     # The load's own tension, about E t (w0/a)² / 2, sets the slowest transverse mode.
-    omega = _membrane_omega(et * sag**2 / 2, mass / c.area_per_node, RADIUS)
-    mat = _quick_damping(mat.replace(node_gravity=True, node_mass=mass), n, omega)
-    sim = engines.build(Scene(top, mat, pins=pinned), engine, options)
-    if not _settle(sim, None, 200.0):
+    omega = _membrane_omega(et * sag**2 / 2, c.areal_density, RADIUS)
+    sim = engines.build(Scene(top, _quick_damping(mat, n, omega), pins=pinned), engine, options)
+    if not _settle(sim, _uniform_load(top, pinned, q * c.area_per_node), 200.0):
         raise SimulationError("the pressurised membrane did not come to rest")
     w0 = -float(sim.state().node_positions[_centre(top), 2])
     return w0, k_coef * RADIUS * (q * RADIUS / et) ** (1 / 3)
@@ -307,15 +315,17 @@ def _frequency(n: int, engine: str, options: Mapping[str, Any]) -> tuple[float, 
 def cantilever_tip(
     top: Topology, base: Material, c: Continuum, n: int, engine: str, options: Mapping[str, Any]
 ) -> tuple[float, float]:
-    """``top`` held along x = min under gravity, loaded for a tip deflection of 1 % of its
-    length (small-deflection theory); (the top layer's mean tip deflection, q L^4 / (8 D))."""
+    """``top`` held along x = min under a uniform load (a force on every free node) for a tip
+    deflection of 1 % of its length (small-deflection theory); (the top layer's mean tip
+    deflection, q L^4 / (8 D))."""
     side = float(np.ptp(top.positions[:, 0]))
     q = 0.01 * 8 * c.bending_x / side**3
-    mass = q * c.area_per_node / GRAVITY / top.n_layers  # the layers share the load
-    omega = _cantilever_omega(c.bending_x, q / GRAVITY, side)
-    mat = _quick_damping(base.replace(node_gravity=True, node_mass=mass), n, omega)
+    omega = _cantilever_omega(c.bending_x, c.areal_density, side)
+    mat = _quick_damping(base.replace(node_gravity=False), n, omega)
     sim = engines.build(Scene(top, mat), engine, options)
-    if not _settle(sim, None, 200.0):
+    # The layers share the load.
+    load = _uniform_load(top, sim.scene.fixed, q * c.area_per_node / top.n_layers)
+    if not _settle(sim, load, 200.0):
         raise SimulationError("the cantilever did not come to rest")
     tip = np.isclose(top.positions[:, 0], top.positions[:, 0].max()) & (top.layer == 0)
     w = -float((sim.state().node_positions[tip, 2] - top.positions[tip, 2]).mean())
