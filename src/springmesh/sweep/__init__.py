@@ -53,7 +53,8 @@ def run_study(
             rows[c.index] = rec
     reused = len(rows)
     todo = [c for c in cases if c.index not in rows]
-    atomic_write_text(out / "study.toml", study.source)
+    if study.source:  # a study made in Python from tables has no file to keep
+        atomic_write_text(out / "study.toml", study.source)
     atomic_write_text(out / "study.json", json.dumps(_study_facts(study), indent=1))
 
     bar = _bar(len(cases), reused, progress)
