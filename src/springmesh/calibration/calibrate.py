@@ -128,8 +128,8 @@ def calibrate(
     """Springs for ``target`` on ``topology`` at ``spacing`` [m]. ``joint``: "spring" (axial
     Spring Joints, central springs) or "configurable" (gives the sheet its bending stiffness).
     ``layers``: a multilayer pad's layer count, spanning the thickness (default: layers a
-    spacing apart). ``isotropic``:
-    a grid with diagonals at k/2 (ν = 1/3) rather than one matching ν."""
+    spacing apart). ``isotropic``: a grid with diagonals at k/2 (ν = 1/3) rather than one
+    matching ν."""
     check_choice("topology", topology, TOPOLOGIES)
     check_choice("joint", joint, JOINTS)
     spacing = check_positive("spacing", spacing)
