@@ -155,9 +155,10 @@ def calibrate(
         params.update(layers=layers, separation=target.thickness / (layers - 1))
         mat["k_interlayer"] = 1.0
 
-    unit = homogenise(_top(params), Material().replace(**mat))
+    top = _top(params)  # every evaluation below is on this lattice; only the material changes
+    unit = homogenise(top, Material().replace(**mat))
     if topology == "multilayer":
-        k, kv, f = _pad_stiffness(params, mat, unit, target, notes)
+        k, kv, f = _pad_stiffness(params, top, mat, unit, target, notes)
         mat.update(k=k, k_interlayer=kv, diagonal_factor=f)
         notes.append(
             f"in-plane ν = {nu:g} with the interlayer diagonals needs the layers' diagonals at "
@@ -171,7 +172,7 @@ def calibrate(
     if joint == "configurable":
         # D = D_layers + k_s D_1: two forward runs give both parts.
         d1, d2 = (
-            homogenise(_top(params), Material().replace(**mat, angular_stiffness=ks)).bending_x
+            homogenise(top, Material().replace(**mat, angular_stiffness=ks)).bending_x
             for ks in (1.0, 2.0)
         )
         per_ks, layers_part = d2 - d1, d1 - (d2 - d1)
@@ -192,7 +193,7 @@ def calibrate(
     notes.append("damping c = k/10 (the original's ratio): not an elastic constant, set it "
                  "for the settling you need")  # fmt: skip
     material = Material().replace(**mat)
-    achieved = homogenise(_top(params), material)
+    achieved = homogenise(top, material)
     if topology == "multilayer":
         ratio = achieved.bending_x / target.plate_bending
         notes.append(
@@ -226,7 +227,7 @@ def _diagonal_factor(nu: float, joint: str, isotropic: bool, notes: list[str]) -
     return f
 
 
-def _pad_stiffness(params, mat, unit: Continuum, target: Target, notes: list[str]):
+def _pad_stiffness(params, top, mat, unit: Continuum, target: Target, notes: list[str]):
     """(k, k_interlayer, diagonal factor) of a pad. The modulus through the thickness is
     carried by the interlayer links alone, linear in k_interlayer. Then k and the layers'
     diagonal factor f are solved together for E·t and ν in the plane (the interlayer
@@ -239,7 +240,7 @@ def _pad_stiffness(params, mat, unit: Continuum, target: Target, notes: list[str
     def continuum(x: np.ndarray) -> Continuum:
         k, f = np.exp(x)
         m = Material().replace(**{**mat, "k": k, "k_interlayer": kv, "diagonal_factor": f})
-        return homogenise(_top(params), m)
+        return homogenise(top, m)
 
     def residual(x: np.ndarray) -> np.ndarray:
         c = continuum(x)

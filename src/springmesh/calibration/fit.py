@@ -72,11 +72,11 @@ class Indentation:
     def material(self, k: float, k_interlayer: float, base: Material | None = None) -> Material:
         from springmesh.scene import DT
 
-        top = self.topology()
+        spacing = self.size / self.cells  # the lattice's, without building it again
         mass = k * DT * DT if self.node_mass is None else self.node_mass
         m = (base or Material(spring_model="axial", freeze_rotation=True)).replace(
             k=k, k_interlayer=k_interlayer, node_mass=mass, fixed="none",
-            freeze_bottom_layer=True, collider_radius=self.radius_factor * top.spacing,
+            freeze_bottom_layer=True, collider_radius=self.radius_factor * spacing,
             friction=0.0, node_gravity=False,
         )  # fmt: skip
         # Damping for a quick rest (the answer is static): the slowest in-plane mode

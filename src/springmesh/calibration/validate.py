@@ -55,11 +55,13 @@ TARGET = 0.02  # the membrane cases' target at >= 40 cells (issue: within 2 %)
 # -- theory ---------------------------------------------------------------------------------
 
 
+@functools.lru_cache(maxsize=32)
 def hencky_coefficient(nu: float) -> float:
     """K(ν) of w0 = K a (q a / E t)^(1/3) for a clamped circular membrane under a uniform
     vertical load: Föppl's axisymmetric membrane equations (Hencky 1915) solved by shooting.
     With E t = q = a = 1, N_r'' = -3 N_r'/r - 1 / (8 N_r²), N_r'(0) = 0, and the clamped
-    edge's (1 - ν) N_r + N_r' = 0 at r = 1; w0 = ∫ r / (2 N_r) dr."""
+    edge's (1 - ν) N_r + N_r' = 0 at r = 1; w0 = ∫ r / (2 N_r) dr. (A shooting solve takes
+    most of a second: each ν is solved once.)"""
     from scipy.integrate import quad, solve_ivp
     from scipy.optimize import brentq
 

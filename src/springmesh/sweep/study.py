@@ -8,6 +8,7 @@ hash names the same computation however the study was written.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import inspect
 import itertools
@@ -78,6 +79,11 @@ class Study:
     def cases(self) -> list[Case]:
         """Every case: the product of the enumerated parameters, times ``samples`` draws of
         the random ones (drawn from ``seed`` in a fixed order, so reruns get the same)."""
+        return list(self._cases)
+
+    @functools.cached_property
+    def _cases(self) -> tuple[Case, ...]:
+        # Expanded once: checking the study and running it both walk every case.
         grid_keys = [k for k in self.vary if k not in self.random_keys]
         grids = [self.vary[k]["values"] for k in grid_keys]
         draws = _draw(self, self.random_keys)
@@ -90,7 +96,7 @@ class Study:
                 except ParameterError as e:
                     raise annotated(e, varied) from None
                 out.append(Case(len(out), inputs, varied))
-        return out
+        return tuple(out)
 
 
 def _draw(study: Study, keys: Sequence[str]) -> list[dict[str, Any]]:
