@@ -5,6 +5,8 @@ from __future__ import annotations
 import numbers
 from typing import Any
 
+import numpy as np
+
 
 class SpringmeshError(Exception):
     """Base class for every error springmesh raises on purpose."""
@@ -72,6 +74,13 @@ def check_int(name: str, value: Any, minimum: int) -> int:
     if v < minimum:
         raise ParameterError(name, value, f"must be an integer >= {minimum}")
     return v
+
+
+def check_bool(name: str, value: Any) -> bool:
+    """A switch: True or False (numpy's bool too), never a number or a string."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ParameterError(name, value, "must be true or false")
+    return bool(value)
 
 
 def check_index(name: str, index: Any, n: int) -> int:

@@ -14,7 +14,7 @@ from springmesh.engines.msd import solver as sv
 from springmesh.errors import UnsupportedSceneError
 from springmesh.experiment import run_scene
 from springmesh.rest import RestCriterion, run_until_rest
-from springmesh.scene import GRAVITY, Box, Ground, Scene
+from springmesh.scene import GRAVITY, Box, Ground, Scene, Sphere
 from tests.helpers import vertical_chain
 
 
@@ -50,7 +50,13 @@ def test_gradient_and_hessian_match_finite_differences(material):
     box = Box(edge=1.0, mass=1.0, position=(0.2, 0.1, 0.9))
     sim = engines.build(Scene(top, mat, (box,), ground=Ground(height=-0.5)), "msd")
     sim.step(30)  # the box and the ground are touching: contacts with friction take part
-    u, u0, free, _, nodes, springs, joints, bodies, contacts, work, _, _ = captured_step(sim)
+    check_derivatives(captured_step(sim))
+
+
+def check_derivatives(args) -> None:
+    """Phi's gradient and H p (the blocks made at the first point) against finite
+    differences, for the problem the solver was handed (``captured_step``)."""
+    u, u0, free, _, nodes, springs, joints, bodies, contacts, work, _, _ = args
     assert len(contacts[0]) > 0
     rng = np.random.default_rng(1)
     v = u + rng.normal(0, 0.3, len(u))
@@ -72,6 +78,59 @@ def test_gradient_and_hessian_match_finite_differences(material):
     sv.evaluate(v - eps * p, u0, nodes, springs, joints, bodies, contacts, work, g2, False)
     np.testing.assert_allclose(hp, (g1 - g2) / (2 * eps), atol=1e-4 * np.abs(hp).max())
     assert p @ hp > 0
+
+
+def between_nodes_scene(obj, **material) -> Scene:
+    """A coarse axial net (1 m spacing) with small node spheres (0.1 m) and ``obj`` dropped
+    over the middle of a cell: it fits between the nodes."""
+    mat = sm.Material(spring_model="axial", collider_radius=0.1, k=100.0, c=2.0, **material)
+    return Scene(sm.grid((4, 4), size=(4, 4)), mat, (obj,))
+
+
+def test_gradient_and_hessian_with_surface_contacts():
+    box = Box(edge=0.3, mass=1.0, position=(0.5, 0.5, 0.2))
+    sim = engines.build(between_nodes_scene(box), "msd", {"surface_contact": True})
+    sim.step(40)  # the box lies in the net, on its triangles
+    args = captured_step(sim)
+    assert (args[8][0] == sv.TRIANGLE).sum() >= 4
+    check_derivatives(args)
+
+
+@pytest.mark.parametrize(
+    "obj",
+    [
+        Box(edge=0.3, mass=1.0, position=(0.5, 0.5, 0.3)),
+        Sphere(radius=0.15, mass=1.0, position=(0.5, 0.5, 0.3)),
+    ],
+    ids=["box", "sphere"],
+)
+def test_surface_contact_holds_a_load_that_fits_between_the_nodes(obj):
+    scene = between_nodes_scene(obj)
+    through = engines.build(scene, "msd")
+    through.step(100)
+    assert through.state().object_poses[0, 2] < -2.0  # nodes alone: it falls through
+    sim = engines.build(scene, "msd", {"surface_contact": True})
+    sim.step(100)
+    lowest = sim.state().node_positions[:, 2].min()
+    assert sim.state().object_poses[0, 2] > lowest  # held in the net
+    if isinstance(obj, Box):  # (the sphere rolls on in the sagging net)
+        sim.step(500)
+        force = sim.contact_forces()[0]
+        assert force[2] == pytest.approx(obj.mass * GRAVITY, rel=0.01)
+        assert sim.diagnostics.max_penetration < 0.1 * 0.1
+
+
+def test_surface_opens_where_the_mesh_tears():
+    box = Box(edge=0.3, mass=20.0, position=(0.5, 0.5, 0.3))
+    whole = engines.build(between_nodes_scene(box), "msd", {"surface_contact": True})
+    whole.step(300)
+    assert whole.state().object_poses[0, 2] > -1.5  # the net holds it
+    torn = engines.build(
+        between_nodes_scene(box, break_force=50.0), "msd", {"surface_contact": True}
+    )
+    torn.step(300)
+    assert torn.broken_links().any()
+    assert torn.state().object_poses[0, 2] < -2.0  # through the hole it tore
 
 
 def test_orientation_kernels_agree_with_scipy():

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 
 from springmesh.engines.protocol import EngineOptions, bouncing_part, distribution_version
-from springmesh.errors import UnsupportedSceneError, check_int, check_positive
+from springmesh.errors import UnsupportedSceneError, check_bool, check_int, check_positive
 from springmesh.scene import Scene
 
 SUMMARY = "springmesh's implicit solver: backward Euler, Newton-PCG, penalty contact with friction"
@@ -33,6 +33,10 @@ class Options(EngineOptions):
       under a load is about load / stiffness).
     - ``rtol``: or below rtol times the step's largest velocity change (0: the absolute
       tolerance only).
+    - ``surface_contact``: boxes (their corners and edge midpoints) and spheres also meet the
+      mesh's surface triangles, a shell of the node radius, with the force spread to the
+      triangle's nodes: a load cannot slip between stretched nodes. Off: node spheres only,
+      as PhysX and the paper.
     - ``max_newton`` and ``max_cg``: iteration caps; a step that hits them is counted as
       unconverged (``diagnostics``), never silently accepted as exact.
     """
@@ -42,6 +46,7 @@ class Options(EngineOptions):
     contact_stiffness: float = 100.0
     max_newton: int = 50
     max_cg: int = 1000
+    surface_contact: bool = False
 
     def __post_init__(self) -> None:
         check_positive("tolerance", self.tolerance)
@@ -49,6 +54,7 @@ class Options(EngineOptions):
         check_positive("contact_stiffness", self.contact_stiffness)
         check_int("max_newton", self.max_newton, 1)
         check_int("max_cg", self.max_cg, 1)
+        check_bool("surface_contact", self.surface_contact)
 
 
 def version() -> str:
@@ -61,6 +67,7 @@ def settings(options: Options) -> str:
     return (
         f"backward Euler, Newton-PCG to {options.tolerance:g} m/s, "
         f"contact stiffness {options.contact_stiffness:g} m/dt^2"
+        + (", surface contact" if options.surface_contact else "")
     )
 
 

@@ -4,8 +4,12 @@ A contact is a point pair between side A (a node, or a point of a body) and side
 of a body, or the world): normal n from B to A, gap g0 (< 0: penetrating), the arms from the
 bodies' centres, a penalty stiffness and a friction coefficient. Node spheres meet bodies and
 the ground; boxes meet the ground and other bodies through their corners, spheres through
-their surface point. The friction's memory (the slip of the tangential spring, the normal
-force) is carried from step to step by a key that names the pair and the feature.
+their surface point. In surface contact (the msd option ``surface_contact``) box corners and
+edge midpoints, and spheres, also meet the mesh's surface triangles, as a shell of the node
+radius; the force is spread to the triangle's three nodes by the contact point's barycentric
+coordinates, so that a load cannot slip between stretched nodes. The friction's memory (the
+slip of the tangential spring, the normal force) is carried from step to step by a key that
+names the pair and the feature.
 """
 
 from __future__ import annotations
@@ -14,10 +18,19 @@ import math
 
 import numpy as np
 
-from springmesh.engines.msd.solver import contact_motion, njit, rotate_by, turn, turn_back
+from springmesh.engines.msd.solver import (
+    TRIANGLE,
+    contact_motion,
+    njit,
+    rotate_by,
+    turn,
+    turn_back,
+)
 
 BOX, SPHERE = 0, 1
 KEY_STRIDE = 1 << 24  # contact key = side A code * stride + side B code (B: body + 1, world 0)
+SURFACE_POINTS = 21  # per surface triangle and body: a box's 8 corners and 12 edge midpoints,
+# or a sphere's nearest point (the last)
 
 
 @njit(cache=True)
@@ -192,6 +205,137 @@ def find_contacts(
 
 
 @njit(cache=True)
+def _box_point(R, X, half, b, k):
+    """Point k of box b relative to its centre (world frame): corners 0-7, then the 12 edge
+    midpoints (the edge along axis (k - 8) // 4, at the signs of its other two axes)."""
+    if k < 8:
+        return _corner(R, X, half, b, k)
+    axis, signs = (k - 8) // 4, (k - 8) % 4
+    s1 = 1.0 if signs & 1 else -1.0
+    s2 = 1.0 if signs & 2 else -1.0
+    if axis == 0:
+        return turn(R, b, 0.0, s1 * half[b, 1], s2 * half[b, 2])
+    if axis == 1:
+        return turn(R, b, s1 * half[b, 0], 0.0, s2 * half[b, 2])
+    return turn(R, b, s1 * half[b, 0], s2 * half[b, 1], 0.0)
+
+
+@njit(cache=True, inline="always")
+def _dist2(x, i, cx, cy, cz):
+    return (x[i, 0] - cx) ** 2 + (x[i, 1] - cy) ** 2 + (x[i, 2] - cz) ** 2
+
+
+@njit(cache=True, inline="always")
+def _speed2(v, i):
+    return v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2
+
+
+@njit(cache=True)
+def find_surface_contacts(
+    h, x, v, tris, node_free, node_r, node_mass, node_mu,
+    shape, R, X, V, half, radius, bound, mass, free, mu, stiffness,
+    out_i, out_f, out_t, out_w, count, cap,
+):  # fmt: skip
+    """Box points and spheres against the surface triangles ``tris`` (T, 3), appended after
+    ``count`` contacts (side A: the triangle's point under the body's point, at barycentric
+    weights into out_w, nodes into out_t; side B: the body). The triangle is a shell of the
+    node radius: a point meets it where its projection falls inside the triangle. Returns
+    the new count (written only up to ``cap``)."""
+    n_nodes, n_bodies = x.shape[0], X.shape[0]
+    inv_h2 = stiffness / (h * h)
+    code0 = n_nodes + 9 * n_bodies
+    for b in range(n_bodies):
+        sp = math.sqrt(V[b, 0] ** 2 + V[b, 1] ** 2 + V[b, 2] ** 2)
+        wr = math.sqrt(V[b, 3] ** 2 + V[b, 4] ** 2 + V[b, 5] ** 2) * bound[b]
+        reach = 2.0 * h * (sp + wr)
+        mb = mass[b] if free[b] else 0.0
+        m = 0.5 * (node_mu + mu[b])
+        n_points = 20 if shape[b] == BOX else 1
+        arms = np.empty((n_points, 3))
+        for k in range(n_points if shape[b] == BOX else 0):
+            arms[k, 0], arms[k, 1], arms[k, 2] = _box_point(R, X, half, b, k)
+        for t in range(tris.shape[0]):
+            i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
+            cx = (x[i0, 0] + x[i1, 0] + x[i2, 0]) / 3.0
+            cy = (x[i0, 1] + x[i1, 1] + x[i2, 1]) / 3.0
+            cz = (x[i0, 2] + x[i1, 2] + x[i2, 2]) / 3.0
+            rho = max(
+                _dist2(x, i0, cx, cy, cz), _dist2(x, i1, cx, cy, cz), _dist2(x, i2, cx, cy, cz)
+            )
+            # the pair's reach: the body's and the triangle's motion over a step, and more
+            vt = max(_speed2(v, i0), _speed2(v, i1), _speed2(v, i2))
+            margin = 0.5 * node_r + 2.0 * h * math.sqrt(vt) + reach
+            lim = bound[b] + math.sqrt(rho) + node_r + margin
+            if (X[b, 0] - cx) ** 2 + (X[b, 1] - cy) ** 2 + (X[b, 2] - cz) ** 2 > lim * lim:
+                continue
+            e1x, e1y, e1z = x[i1, 0] - x[i0, 0], x[i1, 1] - x[i0, 1], x[i1, 2] - x[i0, 2]
+            e2x, e2y, e2z = x[i2, 0] - x[i0, 0], x[i2, 1] - x[i0, 1], x[i2, 2] - x[i0, 2]
+            nx, ny, nz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+            area2 = math.sqrt(nx * nx + ny * ny + nz * nz)
+            if area2 < 1e-12 * (rho + 1e-300):
+                continue  # a degenerate (collapsed) triangle: its nodes still collide
+            nx, ny, nz = nx / area2, ny / area2, nz / area2
+            # the normal toward the body's centre: the side the body is on
+            if (
+                nx * (X[b, 0] - x[i0, 0]) + ny * (X[b, 1] - x[i0, 1]) + nz * (X[b, 2] - x[i0, 2])
+                < 0
+            ):
+                nx, ny, nz = -nx, -ny, -nz
+            for k in range(n_points):
+                if shape[b] == BOX:
+                    ax, ay, az = arms[k, 0], arms[k, 1], arms[k, 2]
+                else:  # the sphere's point nearest the triangle's plane
+                    ax, ay, az = -radius[b] * nx, -radius[b] * ny, -radius[b] * nz
+                px, py, pz = X[b, 0] + ax, X[b, 1] + ay, X[b, 2] + az
+                dist = nx * (px - x[i0, 0]) + ny * (py - x[i0, 1]) + nz * (pz - x[i0, 2])
+                gap = dist - node_r
+                # beyond the shell's far side by a body's size: the body is not over it
+                if gap >= margin or gap < -(node_r + bound[b]):
+                    continue
+                # barycentric coordinates of the projection q = p - dist n
+                qx, qy, qz = (
+                    px - dist * nx - x[i0, 0],
+                    py - dist * ny - x[i0, 1],
+                    pz - dist * nz - x[i0, 2],
+                )
+                d11 = e1x * e1x + e1y * e1y + e1z * e1z
+                d12 = e1x * e2x + e1y * e2y + e1z * e2z
+                d22 = e2x * e2x + e2y * e2y + e2z * e2z
+                q1 = qx * e1x + qy * e1y + qz * e1z
+                q2 = qx * e2x + qy * e2y + qz * e2z
+                den = d11 * d22 - d12 * d12
+                w1 = (d22 * q1 - d12 * q2) / den
+                w2 = (d11 * q2 - d12 * q1) / den
+                w0 = 1.0 - w1 - w2
+                if w0 < 0.0 or w1 < 0.0 or w2 < 0.0:
+                    continue
+                # the triangle point's effective mass: its free nodes, by the weights squared
+                inv = 0.0
+                for i, w in ((i0, w0), (i1, w1), (i2, w2)):
+                    if node_free[i]:
+                        inv += w * w / node_mass[i]
+                ma = 1.0 / inv if inv > 0.0 else 0.0
+                if ma == 0.0 and mb == 0.0:
+                    continue
+                if count < cap:
+                    out_i[count, 0], out_i[count, 1], out_i[count, 2] = TRIANGLE, -1, b
+                    code = code0 + SURFACE_POINTS * t + (k if shape[b] == BOX else 20)
+                    out_i[count, 3] = code * KEY_STRIDE + (b + 1)
+                    out_f[count, 0], out_f[count, 1], out_f[count, 2] = 0.0, 0.0, 0.0
+                    out_f[count, 3], out_f[count, 4], out_f[count, 5] = ax, ay, az
+                    # normal from B (the body) to A (the triangle)
+                    out_f[count, 6], out_f[count, 7], out_f[count, 8] = -nx, -ny, -nz
+                    out_f[count, 9] = gap
+                    red = ma if mb <= 0.0 else (mb if ma <= 0.0 else ma * mb / (ma + mb))
+                    out_f[count, 10] = inv_h2 * red
+                    out_f[count, 11] = m
+                    out_t[count, 0], out_t[count, 1], out_t[count, 2] = i0, i1, i2
+                    out_w[count, 0], out_w[count, 1], out_w[count, 2] = w0, w1, w2
+                count += 1
+    return count
+
+
+@njit(cache=True)
 def carry_contacts(keys, normal, prev_keys, prev_slip, prev_lambda, prev_body, turn, slip, lam):
     """Slip and normal force of the contacts that existed in the last step (matched by key,
     prev_keys sorted); new contacts start at 0. A friction anchor is a point of the body on
@@ -215,18 +359,19 @@ def carry_contacts(keys, normal, prev_keys, prev_slip, prev_lambda, prev_body, t
 
 
 @njit(cache=True)
-def finish_contacts(
-    u, h, body_off, rot_off, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap, c_kappa,
-    c_mu, slip, lam,
-):  # fmt: skip
+def finish_contacts(u, h, body_off, rot_off, contacts):
     """After the step: each contact's slip (capped where it slid: the anchor follows), its
     normal force, and the deepest penetration."""
+    c_normal, c_kappa, c_mu, slip, lam = (
+        contacts[5],
+        contacts[7],
+        contacts[8],
+        contacts[9],
+        contacts[10],
+    )
     deepest = 0.0
-    for ci in range(c_node.shape[0]):
-        dx, dy, dz, dn, gap = contact_motion(
-            u, h, body_off, rot_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b,
-            c_normal, c_gap,
-        )  # fmt: skip
+    for ci in range(c_normal.shape[0]):
+        dx, dy, dz, dn, gap = contact_motion(u, h, body_off, rot_off, contacts, ci)
         nx, ny, nz = c_normal[ci, 0], c_normal[ci, 1], c_normal[ci, 2]
         cap = c_mu[ci] * lam[ci] / c_kappa[ci]
         tx, ty, tz = (

@@ -20,7 +20,7 @@ import dataclasses
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from springmesh import links
+from springmesh import links, measure
 from springmesh.engines.msd import Options
 from springmesh.engines.msd import contacts as ct
 from springmesh.engines.msd import solver as sv
@@ -140,6 +140,11 @@ class MsdSimulation:
         self._node_weight = np.tile(weight if mat.node_gravity else np.zeros(3), (n, 1))
         self._radius = float(mat.radius(top))
         self._collider = np.ones(n, bool) if mat.colliders == "all" else top.layer == 0
+        # Surface contact: the colliding layers' triangles, those of torn links left out.
+        self._triangles = np.zeros((0, 3), np.int64)
+        if self.options.surface_contact:
+            tri = top.triangles.astype(np.int64)
+            self._triangles = np.ascontiguousarray(tri[self._collider[tri].all(axis=1)])
 
         # Links. Those between two fixed nodes can never act: left out.
         fixed = scene.fixed
@@ -198,6 +203,7 @@ class MsdSimulation:
         self._contact_lambda = np.zeros(0)
         self._contact_force = np.zeros((0, 3))
         self._contact_index = np.zeros((0, 3), np.int64)
+        self._contact_triangle = np.zeros((0, 3), np.int64)
         self._state_cache: State | None = None
         self._stats = np.zeros(4)
         self._last_change: np.ndarray | None = None  # u - u0 of the last step
@@ -252,7 +258,7 @@ class MsdSimulation:
             bodies.velocity[b, 3:] = turn.as_rotvec() / h
         if self.scene.material.strain_dependent:
             self._update_coefficients()
-        ci, cf = self._find_contacts(R)
+        ci, cf, c_tri, c_bary = self._find_contacts(R)
         normal = np.ascontiguousarray(cf[:, 6:9])
         slip, lam = np.zeros((len(ci), 3)), np.zeros(len(ci))
         order = np.argsort(self._contact_keys, kind="stable")
@@ -266,6 +272,7 @@ class MsdSimulation:
             np.ascontiguousarray(cf[:, 0:3]), np.ascontiguousarray(ci[:, 2]),
             np.ascontiguousarray(cf[:, 3:6]), normal, np.ascontiguousarray(cf[:, 9]),
             np.ascontiguousarray(cf[:, 10]), np.ascontiguousarray(cf[:, 11]), slip, lam,
+            c_tri, c_bary,
         )  # fmt: skip
 
         # Node rotations at the start of the step, and each joint's relative rotation.
@@ -305,10 +312,7 @@ class MsdSimulation:
             u, u0, free, inv_mass, nodes, self._springs, self._joints, (body_mass, body_force),
             contacts, work, settings, stats,
         )  # fmt: skip
-        deepest = ct.finish_contacts(
-            u, h, 3 * n + 3 * n_rot, 3 * n if n_rot else -1, *contacts[:5], *contacts[5:9],
-            slip, lam,
-        )  # fmt: skip
+        deepest = ct.finish_contacts(u, h, 3 * n + 3 * n_rot, 3 * n if n_rot else -1, contacts)
         d = self.diagnostics
         d.steps += 1
         d.newton_iterations += int(stats[0])
@@ -319,6 +323,7 @@ class MsdSimulation:
         d.contacts = len(ci)
         self._contact_keys, self._contact_slip, self._contact_lambda = ci[:, 3].copy(), slip, lam
         self._contact_force, self._contact_index = contact_f, ci[:, :3].copy()
+        self._contact_triangle = c_tri
 
         # Advance.
         self._last_change = u - u0
@@ -382,6 +387,9 @@ class MsdSimulation:
             sp[5][:] *= alive
             sp[6][:] *= alive
         self._k0, self._c0 = self._k0 * alive, self._c0 * alive
+        if len(self._triangles):  # the surface opens where a link tore
+            keep = measure.intact_triangles(self._triangles, top.links, self._broken)
+            self._triangles = np.ascontiguousarray(self._triangles[keep])
 
     def broken_links(self) -> np.ndarray:
         """(M,) bool in topology link order: the links broken so far."""
@@ -407,22 +415,33 @@ class MsdSimulation:
             self._layout_cache = (free, inv_mass, dofs, rot)
         return self._layout_cache
 
-    def _find_contacts(self, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _find_contacts(self, R: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The step's contacts: (C, 4) indices and keys, (C, 12) geometry, and each surface
+        contact's triangle (C, 3) and barycentric weights (C, 3)."""
         b = self._bodies
         g = self._ground
+        dt, mu, r = self.scene.dt, float(self.scene.material.friction), self._radius
+        stiffness = self.options.contact_stiffness
         cap = max(64, 2 * len(self._contact_keys))
         while True:
             out_i = np.zeros((cap, 4), np.int64)
             out_f = np.zeros((cap, 12))
+            out_t = np.zeros((cap, 3), np.int64)
+            out_w = np.zeros((cap, 3))
             count = ct.find_contacts(
-                self.scene.dt, self._x, self._v, self._collider, ~self._pinned, self._radius,
-                self._node_mass, float(self.scene.material.friction),
+                dt, self._x, self._v, self._collider, ~self._pinned, r, self._node_mass, mu,
                 b.shape, R, b.position, b.velocity, b.half, b.radius, b.bound, b.mass,
                 b.free, b.mu, g is not None, g.height if g else 0.0, g.friction if g else 0.0,
-                self.options.contact_stiffness, out_i, out_f, cap,
+                stiffness, out_i, out_f, cap,
             )  # fmt: skip
+            if len(self._triangles) and len(b):
+                count = ct.find_surface_contacts(
+                    dt, self._x, self._v, self._triangles, ~self._pinned, r, self._node_mass,
+                    mu, b.shape, R, b.position, b.velocity, b.half, b.radius, b.bound,
+                    b.mass, b.free, b.mu, stiffness, out_i, out_f, out_t, out_w, count, cap,
+                )  # fmt: skip
             if count <= cap:
-                return out_i[:count], out_f[:count]
+                return out_i[:count], out_f[:count], out_t[:count], out_w[:count]
             cap = count
 
     def set_node_forces(self, forces: np.ndarray | None) -> None:
@@ -545,9 +564,9 @@ class MsdSimulation:
         touched: list[set[int]] = [set() for _ in self._pad_body]
         if len(self._contact_force):
             pushing = np.abs(self._contact_force).sum(axis=1) > 0
+            node, tri = self._contact_index[:, 0], self._contact_triangle
             for p, body in enumerate(self._pad_body):
-                mine = (
-                    pushing & (self._contact_index[:, 2] == body) & (self._contact_index[:, 0] >= 0)
-                )
-                touched[p] = set(self._contact_index[mine, 0].tolist())
+                mine = pushing & (self._contact_index[:, 2] == body)
+                touched[p] = set(node[mine & (node >= 0)].tolist())
+                touched[p].update(tri[mine & (node == sv.TRIANGLE)].ravel().tolist())
         return forces, touched

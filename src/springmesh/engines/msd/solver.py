@@ -41,6 +41,7 @@ from numba import njit as _njit
 from springmesh.links import axial_damper_1, drive_1, range_spring_1, soft_limit_1
 
 WORLD = -1  # a contact side that is the world (the ground)
+TRIANGLE = -2  # a contact's side A that is a point of a surface triangle (surface contact)
 # Penetration below a nanometre is touching, not pushing: a pad placed exactly at a surface
 # must not register a force from round-off in its coordinates.
 SKIN = 1e-9  # [m]
@@ -149,16 +150,51 @@ def point_velocity(u, body_off, rot_off, node, body, arm, k):
 
 
 @njit(inline="always")
-def contact_motion(
-    u, h, body_off, rot_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap
-):
+def side_a_velocity(u, body_off, rot_off, contacts, ci):
+    """Velocity of contact ci's side-A point: a node's, a body point's, or a point of a
+    surface triangle (its nodes' velocities weighted by the point's barycentric coordinates;
+    the triangle is the nodes' shell and does not turn with them)."""
+    node = contacts[0][ci]
+    if node != TRIANGLE:
+        return point_velocity(u, body_off, rot_off, node, contacts[1][ci], contacts[2], ci)
+    tri, bary = contacts[11], contacts[12]
+    vx = vy = vz = 0.0
+    for k in range(3):
+        j, w = 3 * tri[ci, k], bary[ci, k]
+        vx += w * u[j]
+        vy += w * u[j + 1]
+        vz += w * u[j + 2]
+    return vx, vy, vz
+
+
+@njit(inline="always")
+def contact_motion(u, h, body_off, rot_off, contacts, ci):
     """Contact ci over the step: relative displacement h u_rel (3), its normal part, and the
     gap at the end of the step (linear in u; a penetration under SKIN does not count)."""
-    ua = point_velocity(u, body_off, rot_off, c_node[ci], c_body_a[ci], c_arm_a, ci)
-    ub = point_velocity(u, body_off, rot_off, WORLD, c_body_b[ci], c_arm_b, ci)
+    c_normal, c_gap = contacts[5], contacts[6]
+    ua = side_a_velocity(u, body_off, rot_off, contacts, ci)
+    ub = point_velocity(u, body_off, rot_off, WORLD, contacts[3][ci], contacts[4], ci)
     dx, dy, dz = h * (ua[0] - ub[0]), h * (ua[1] - ub[1]), h * (ua[2] - ub[2])
     dn = c_normal[ci, 0] * dx + c_normal[ci, 1] * dy + c_normal[ci, 2] * dz
     return dx, dy, dz, dn, c_gap[ci] + dn + SKIN
+
+
+@njit(inline="always")
+def add_to_sides(g, body_off, rot_off, contacts, ci, fx, fy, fz, scale):
+    """g += scale J^T f for contact ci: f on side A, -f on side B."""
+    node = contacts[0][ci]
+    if node == TRIANGLE:
+        tri, bary = contacts[11], contacts[12]
+        for k in range(3):
+            j, w = 3 * tri[ci, k], scale * bary[ci, k]
+            g[j] += w * fx
+            g[j + 1] += w * fy
+            g[j + 2] += w * fz
+    else:
+        _add_to_side(
+            g, body_off, rot_off, node, contacts[1][ci], contacts[2], ci, fx, fy, fz, scale
+        )
+    _add_to_side(g, body_off, rot_off, WORLD, contacts[3][ci], contacts[4], ci, fx, fy, fz, -scale)
 
 
 @njit(inline="always")
@@ -216,7 +252,8 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
       springs  = (a, b, offset, lo, hi, k, c)
       joints   = (a, b, d0, k, c, ks, cs, limit, kl, cl, theta0)
       bodies   = (mass (K, 6, 6), force (K, 6))
-      contacts = (node, body_a, arm_a, body_b, arm_b, normal, gap, kappa, mu, slip0, lambda)
+      contacts = (node, body_a, arm_a, body_b, arm_b, normal, gap, kappa, mu, slip0, lambda,
+                  tri, bary): node TRIANGLE puts side A on triangle tri at weights bary
       work     = (damp_n, damp_c, spring_h, rho, joint_h, joint_ht, diag, diag_r,
                   contact_s, contact_f)
     """
@@ -401,24 +438,15 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                     diag_r[b, e] += st
 
     # Contacts.
-    (
-        c_node,
-        c_body_a,
-        c_arm_a,
-        c_body_b,
-        c_arm_b,
-        c_normal,
-        c_gap,
-        c_kappa,
-        c_mu,
-        c_slip0,
-        c_lambda,
-    ) = contacts
-    for ci in range(c_node.shape[0]):
-        dx, dy, dz, dn, gap = contact_motion(
-            u, h, body_off, rot_c, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal,
-            c_gap,
-        )  # fmt: skip
+    c_normal, c_kappa, c_mu, c_slip0, c_lambda = (
+        contacts[5],
+        contacts[7],
+        contacts[8],
+        contacts[9],
+        contacts[10],
+    )
+    for ci in range(c_normal.shape[0]):
+        dx, dy, dz, dn, gap = contact_motion(u, h, body_off, rot_c, contacts, ci)
         nx, ny, nz = c_normal[ci, 0], c_normal[ci, 1], c_normal[ci, 2]
         kap = c_kappa[ci]
         fx = fy = fz = 0.0
@@ -453,8 +481,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
         contact_s[ci, 0], contact_s[ci, 1], contact_s[ci, 2] = s0, s1, s2
         contact_s[ci, 3], contact_s[ci, 4], contact_s[ci, 5] = s3, s4, s5
         contact_f[ci, 0], contact_f[ci, 1], contact_f[ci, 2] = -fx, -fy, -fz
-        _add_to_side(grad, body_off, rot_c, c_node[ci], c_body_a[ci], c_arm_a, ci, fx, fy, fz, h)
-        _add_to_side(grad, body_off, rot_c, WORLD, c_body_b[ci], c_arm_b, ci, fx, fy, fz, -h)
+        add_to_sides(grad, body_off, rot_c, contacts, ci, fx, fy, fz, h)
     return energy
 
 
@@ -531,14 +558,12 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work, free):
                 out[oa + d] += g
                 out[o + d] -= g
     hh = h * h
-    c_node, c_body_a, c_arm_a, c_body_b, c_arm_b = contacts[:5]
-    for ci in range(c_node.shape[0]):
-        ua = point_velocity(p, body_off, rot_c, c_node[ci], c_body_a[ci], c_arm_a, ci)
+    c_body_b, c_arm_b = contacts[3], contacts[4]
+    for ci in range(c_body_b.shape[0]):
+        ua = side_a_velocity(p, body_off, rot_c, contacts, ci)
         ub = point_velocity(p, body_off, rot_c, WORLD, c_body_b[ci], c_arm_b, ci)
         t = _sym_mul(contact_s, ci, ua[0] - ub[0], ua[1] - ub[1], ua[2] - ub[2])
-        tx, ty, tz = hh * t[0], hh * t[1], hh * t[2]
-        _add_to_side(out, body_off, rot_c, c_node[ci], c_body_a[ci], c_arm_a, ci, tx, ty, tz, 1.0)
-        _add_to_side(out, body_off, rot_c, WORLD, c_body_b[ci], c_arm_b, ci, tx, ty, tz, -1.0)
+        add_to_sides(out, body_off, rot_c, contacts, ci, hh * t[0], hh * t[1], hh * t[2], 1.0)
     for j in range(out.shape[0]):
         if not free[j]:
             out[j] = 0.0
@@ -554,11 +579,17 @@ def preconditioner(h, n_rot, bodies, contacts, work, scratch, node_inv, rot_inv,
     hh = h * h
     blocks = bodies[0].copy()
     c_node, c_body_a, c_arm_a, c_body_b, c_arm_b = contacts[:5]
+    tri, bary = contacts[11], contacts[12]
     for ci in range(c_node.shape[0]):
         i = c_node[ci]
         if i >= 0:
             for e in range(6):
                 scratch[i, e] += hh * contact_s[ci, e]
+        elif i == TRIANGLE:  # the diagonal blocks w_k^2 S of the triangle's nodes
+            for k in range(3):
+                w2 = hh * bary[ci, k] * bary[ci, k]
+                for e in range(6):
+                    scratch[tri[ci, k], e] += w2 * contact_s[ci, e]
         elif c_body_a[ci] >= 0:
             _add_body_block(blocks, c_body_a[ci], c_arm_a, ci, contact_s, hh)
         if c_body_b[ci] >= 0:
