@@ -79,11 +79,11 @@ def range_spring_1(wx: float, wy: float, wz: float, lo: float, hi: float, k: flo
     # At a bound the one-sided curvature is taken (the stiffer side); an axial spring
     # (lo = hi = r) at rest thus keeps k n n^T. A lower bound of 0 never acts. The exact
     # transverse curvature k (1 - bound/|w|) is clamped at 0 (a compressed spring) to stay PSD.
-    a = t = 0.0
-    if length >= hi:
-        a, t = 1.0, max(1.0 - hi * inv, 0.0)
-    elif lo > 0.0 and length <= lo:
-        a, t = 1.0, max(1.0 - lo * inv, 0.0)
+    # (Selects, not branches: the engines' loops over links then compile to vector code.)
+    upper = length >= hi
+    acts = upper | ((lo > 0.0) & (length <= lo))
+    a = 1.0 if acts else 0.0
+    t = a * max(1.0 - (hi if upper else lo) * inv, 0.0)
     s, d = k * (a - t), k * t  # H = k (a n n^T + t (I - n n^T))
     return (
         0.5 * k * excess * excess,

@@ -72,7 +72,7 @@ def check_derivatives(args) -> None:
     # H p against the gradient's change along p, at the point where the blocks were made.
     p = rng.normal(0, 1, len(u))
     hp = np.zeros(len(u))
-    sv.hess_mul(p, hp, nodes, springs, joints, bodies, contacts, work, np.ones(len(u), bool))
+    sv.hess_mul(p, hp, nodes, springs, joints, bodies, contacts, work)
     g1, g2 = np.zeros(len(u)), np.zeros(len(u))
     sv.evaluate(v + eps * p, u0, nodes, springs, joints, bodies, contacts, work, g1, False)
     sv.evaluate(v - eps * p, u0, nodes, springs, joints, bodies, contacts, work, g2, False)

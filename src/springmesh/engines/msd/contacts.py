@@ -23,6 +23,8 @@ from springmesh.engines.msd.solver import (
     contact_motion,
     njit,
     rotate_by,
+    triangle_motion,
+    triangle_start,
     turn,
     turn_back,
 )
@@ -359,19 +361,24 @@ def carry_contacts(keys, normal, prev_keys, prev_slip, prev_lambda, prev_body, t
 
 
 @njit(cache=True)
-def finish_contacts(u, h, body_off, rot_off, contacts):
+def finish_contacts(u, n, h, body_off, rot_off, contacts):
     """After the step: each contact's slip (capped where it slid: the anchor follows), its
     normal force, and the deepest penetration."""
-    c_normal, c_kappa, c_mu, slip, lam = (
-        contacts[5],
-        contacts[7],
-        contacts[8],
-        contacts[9],
-        contacts[10],
-    )
+    c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap, c_kappa, c_mu = contacts[:9]
+    slip, lam, tri, bary = contacts[9:]
+    split = triangle_start(c_node)
     deepest = 0.0
-    for ci in range(c_normal.shape[0]):
-        dx, dy, dz, dn, gap = contact_motion(u, h, body_off, rot_off, contacts, ci)
+    for ci in range(c_node.shape[0]):
+        if ci < split:
+            motion = contact_motion(
+                u, n, h, body_off, rot_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b,
+                c_normal, c_gap,
+            )  # fmt: skip
+        else:
+            motion = triangle_motion(
+                u, n, h, body_off, ci, tri, bary, c_body_b, c_arm_b, c_normal, c_gap
+            )
+        dx, dy, dz, dn, gap = motion
         nx, ny, nz = c_normal[ci, 0], c_normal[ci, 1], c_normal[ci, 2]
         cap = c_mu[ci] * lam[ci] / c_kappa[ci]
         tx, ty, tz = (

@@ -116,6 +116,22 @@ def _object_body(o: RigidObject) -> tuple:
 _NO_ROTATIONS = np.zeros((0, 3, 3))
 
 
+def link_runs(links: np.ndarray, built: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The links ``built`` (indices into ``links``) in the solver's order, sorted by parent
+    minus child and then by child, and their runs: (R, 4) uint64 rows (first link, count,
+    first child, first parent) of links whose children and parents are both consecutive."""
+    a, b = links[built, 0].astype(np.int64), links[built, 1].astype(np.int64)
+    order = np.lexsort((a, b - a))
+    built, a, b = built[order], a[order], b[order]
+    if not len(built):
+        return built, np.zeros((0, 4), np.uint64)
+    step = (np.diff(a) != 1) | (np.diff(b) != 1)
+    starts = np.concatenate([[0], np.flatnonzero(step) + 1])
+    counts = np.diff(np.concatenate([starts, [len(built)]]))
+    runs = np.stack([starts, counts, a[starts], b[starts]], axis=1).astype(np.uint64)
+    return built, runs
+
+
 class MsdSimulation:
     """A Scene stepped by springmesh's implicit solver. State is numpy arrays in topology order."""
 
@@ -148,7 +164,8 @@ class MsdSimulation:
 
         # Links. Those between two fixed nodes can never act: left out.
         fixed = scene.fixed
-        keep = ~(fixed[top.links[:, 0]] & fixed[top.links[:, 1]])
+        keep = np.flatnonzero(~(fixed[top.links[:, 0]] & fixed[top.links[:, 1]]))
+        keep, runs = link_runs(top.links, keep)  # the solver's order: runs of links
         la = np.ascontiguousarray(top.links[keep, 0], dtype=np.int64)
         lb = np.ascontiguousarray(top.links[keep, 1], dtype=np.int64)
         k, c = (np.ascontiguousarray(v[keep]) for v in mat.link_coefficients(top))
@@ -170,7 +187,8 @@ class MsdSimulation:
                 la, lb, d0, k, c, np.full(m, ks), np.full(m, cs), np.full(m, float(limit)),
                 mat.limit_factor * k, mat.limit_factor * c, np.zeros((m, 3)),
             )  # fmt: skip
-            self._springs = (none_i, none_i, none3, *(np.zeros(0),) * 4)
+            no_runs = np.zeros((0, 4), np.uint64)
+            self._springs = (none_i, none_i, np.zeros((3, 0)), *(np.zeros(0),) * 4, no_runs)
         else:
             if mat.spring_model == "axial":
                 offset = np.zeros((m, 3))
@@ -180,13 +198,13 @@ class MsdSimulation:
                 offset = links.link_vectors(top.links, top.positions)[keep]
                 lo_hi = links.spring_range(mat)
                 lo, hi = np.full(m, lo_hi[0]), np.full(m, lo_hi[1])
-            self._springs = (la, lb, np.ascontiguousarray(offset), lo, hi, k, c)
+            self._springs = (la, lb, np.ascontiguousarray(offset.T), lo, hi, k, c, runs)
             z = np.zeros(0)
             self._joints = (none_i, none_i, none3, z, z, z, z, z, z, z, none3)
         self._n_springs, self._n_joints = len(self._springs[0]), len(self._joints[0])
         # Strain-dependent links and tearing: the base coefficients of the links built, and
         # which of the topology's links have broken.
-        self._link_index = np.flatnonzero(keep)
+        self._link_index = keep
         self._k0, self._c0 = k.copy(), c.copy()
         self._broken = np.zeros(top.n_links, bool)
 
@@ -213,9 +231,11 @@ class MsdSimulation:
         # Per-step work arrays (their sizes change only with the contacts).
         ns, nj = self._n_springs, self._n_joints
         self._work_links = (
-            np.zeros((ns, 3)), np.zeros(ns), np.zeros((ns, 6)), np.zeros((nj, 3)),
-            np.zeros((nj, 6)), np.zeros(nj), np.zeros((n, 6)), np.zeros((n_rot, 6)),
+            np.zeros((3, ns)), np.zeros(ns), np.zeros((6, ns)), np.zeros((nj, 3)),
+            np.zeros((nj, 6)), np.zeros(nj), np.zeros((6, n)), np.zeros((n_rot, 6)),
         )  # fmt: skip
+        self._link_w = np.zeros((3, ns))
+        self._diag_x = np.zeros((n_rot, 3, 3))
 
     # -- building ----------------------------------------------------------------------------
     def _add_body(self, o: RigidObject, position: np.ndarray) -> int:
@@ -284,7 +304,8 @@ class MsdSimulation:
             Rn = _NO_ROTATIONS
         nodes = (
             h, n_rot, self._node_mass, self._node_drag, self._node_inertia,
-            self._node_angular_drag, self._x, self._node_force, Rn,
+            self._node_angular_drag, np.ascontiguousarray(self._x.T),
+            np.ascontiguousarray(self._node_force.T), Rn,
         )  # fmt: skip
         body_mass = np.zeros((nb, 6, 6))
         for b in range(nb):
@@ -295,8 +316,8 @@ class MsdSimulation:
 
         # Unknowns: node velocities, node angular velocities, body velocities.
         free, inv_mass, pinned_dofs, pinned_rot_dofs = self._layout()
-        u0 = np.concatenate([self._v.ravel(), self._w.ravel(), bodies.velocity.ravel()])
-        u0[pinned_dofs] = self._pin_velocity.ravel()[pinned_dofs]
+        u0 = np.concatenate([self._v.T.ravel(), self._w.T.ravel(), bodies.velocity.ravel()])
+        u0[pinned_dofs] = self._pin_velocity.T.ravel()[pinned_dofs]
         u0[pinned_rot_dofs] = 0.0
         u = u0.copy()
         last = self._last_change
@@ -305,14 +326,16 @@ class MsdSimulation:
             # where it is damped; a guess never changes the answer, only the work).
             u += np.where(free, last, 0.0)
         contact_f = np.zeros((len(ci), 3))
-        work = (*self._work_links, np.zeros((len(ci), 6)), contact_f)
+        work = (
+            *self._work_links, np.zeros((len(ci), 6)), contact_f, self._link_w, self._diag_x
+        )  # fmt: skip
         settings = (float(opts.tolerance), float(opts.rtol), int(opts.max_newton), int(opts.max_cg))
         stats = self._stats
         sv.solve_step(
             u, u0, free, inv_mass, nodes, self._springs, self._joints, (body_mass, body_force),
             contacts, work, settings, stats,
         )  # fmt: skip
-        deepest = ct.finish_contacts(u, h, 3 * n + 3 * n_rot, 3 * n if n_rot else -1, contacts)
+        deepest = ct.finish_contacts(u, n, h, 3 * n + 3 * n_rot, 3 * n if n_rot else -1, contacts)
         d = self.diagnostics
         d.steps += 1
         d.newton_iterations += int(stats[0])
@@ -327,11 +350,11 @@ class MsdSimulation:
 
         # Advance.
         self._last_change = u - u0
-        self._v = u[: 3 * n].reshape(-1, 3).copy()
+        self._v = u[: 3 * n].reshape(3, n).T.copy()
         self._x = self._x + h * self._v
         self._pin_velocity[:] = 0.0
         if n_rot:
-            self._w = u[3 * n : 3 * n + 3 * n_rot].reshape(-1, 3).copy()
+            self._w = u[3 * n : 3 * n + 3 * n_rot].reshape(3, n_rot).T.copy()
             sv.integrate_rotations(self._q, self._w, h)
         if nb:
             bodies.velocity = u[3 * n + 3 * n_rot :].reshape(-1, 6).copy()
@@ -401,16 +424,16 @@ class MsdSimulation:
         if self._layout_cache is None:
             n, n_rot, b = len(self._x), self._n_rot, self._bodies
             free = np.concatenate(
-                [np.repeat(~self._pinned, 3), np.repeat(~self._pinned[:n_rot], 3),
+                [np.tile(~self._pinned, 3), np.tile(~self._pinned[:n_rot], 3),
                  np.repeat(b.free, 6)]
             )  # fmt: skip
             moments = b.inertia.min(axis=1) if len(b) else np.zeros(0)
             inv_mass = np.concatenate(
-                [np.repeat(1.0 / self._node_mass, 3), np.repeat(1.0 / self._node_inertia, 3),
+                [np.tile(1.0 / self._node_mass, 3), np.tile(1.0 / self._node_inertia, 3),
                  (1.0 / np.stack([b.mass] * 3 + [moments] * 3, axis=1)).ravel()]
             )  # fmt: skip
             pinned = np.flatnonzero(self._pinned)
-            dofs = (3 * pinned[:, None] + np.arange(3)).ravel()
+            dofs = (n * np.arange(3)[:, None] + pinned).ravel()  # component-major
             rot = 3 * n + dofs if n_rot else np.zeros(0, np.int64)
             self._layout_cache = (free, inv_mass, dofs, rot)
         return self._layout_cache

@@ -48,16 +48,15 @@ SKIN = 1e-9  # [m]
 
 # Fast math that still sees NaN and inf (the explosion guard relies on them), and numpy's
 # error model (no ZeroDivisionError checks in the inner loops): 15-25 % faster, measured.
-# Reassociation vectorises the reductions (a dot product: 5x faster) but slows the
-# matrix-vector product's scatter loop (2x, measured): that one goes without it. The kernels
-# release the GIL, so that independent simulations step on several threads (springmesh.batch).
+# Reassociation vectorises the reductions (a dot product: 5x faster); with the links in runs
+# (below) it no longer slows the matrix-vector product. The kernels release the GIL, so that
+# independent simulations step on several threads (springmesh.batch).
 FLAGS = dict(
     cache=True,
     nogil=True,
     error_model="numpy",
     fastmath={"contract", "arcp", "nsz", "afn", "reassoc"},
 )
-NO_REASSOC = {"fastmath": {"contract", "arcp", "nsz", "afn"}}
 
 
 def njit(*args, **kwargs):
@@ -75,20 +74,6 @@ def _sym_mul(S, i, px, py, pz):
     )
 
 
-@njit
-def _sym_inverse_into(S, out):
-    """Inverse of each symmetric 3x3 block (rows of S) into ``out``."""
-    for i in range(S.shape[0]):
-        a, b, c, d, e, f = S[i, 0], S[i, 1], S[i, 2], S[i, 3], S[i, 4], S[i, 5]
-        c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
-        det = a * c00 + b * c01 + c * c02
-        inv = 1.0 / det if det != 0.0 else 0.0
-        out[i, 0], out[i, 1], out[i, 2] = c00 * inv, c01 * inv, c02 * inv
-        out[i, 3] = (a * f - c * c) * inv
-        out[i, 4] = (b * c - a * e) * inv
-        out[i, 5] = (a * d - b * b) * inv
-
-
 @njit(inline="always")
 def _add_cross_sym(D, i, S, li, rx, ry, rz, scale):
     """D[i] += scale [r]x^T S [r]x (sym rows): the rotational block of an arm r."""
@@ -104,6 +89,69 @@ def _add_cross_sym(D, i, S, li, rx, ry, rz, scale):
         ty = s01 * bx + s11 * by + s12 * bz
         tz = s02 * bx + s12 * by + s22 * bz
         D[i, e] += scale * (ax * tx + ay * ty + az * tz)
+
+
+@njit(inline="always")
+def _add_cross(X, i, S, li, rx, ry, rz, scale):
+    """X[i] -= scale S [r]x: the block that couples a point's translation (rows) with its
+    body's rotation (columns), for a point moving with v + w x r... or an anchor r."""
+    s00, s01, s02, s11, s12, s22 = S[li, 0], S[li, 1], S[li, 2], S[li, 3], S[li, 4], S[li, 5]
+    c = ((0.0, rz, -ry), (-rz, 0.0, rx), (ry, -rx, 0.0))  # columns of [r]x
+    for j in range(3):
+        cx, cy, cz = c[j]
+        X[i, 0, j] -= scale * (s00 * cx + s01 * cy + s02 * cz)
+        X[i, 1, j] -= scale * (s01 * cx + s11 * cy + s12 * cz)
+        X[i, 2, j] -= scale * (s02 * cx + s12 * cy + s22 * cz)
+
+
+@njit(inline="always")
+def _sym3_inverse(a, b, c, d, e, f):
+    """Inverse of the symmetric 3x3 (xx, xy, xz, yy, yz, zz), the same six; 0 if singular."""
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    det = a * c00 + b * c01 + c * c02
+    inv = 1.0 / det if det != 0.0 else 0.0
+    return (
+        c00 * inv, c01 * inv, c02 * inv, (a * f - c * c) * inv, (b * c - a * e) * inv,
+        (a * d - b * b) * inv,
+    )  # fmt: skip
+
+
+@njit
+def _coupled_inverse(diag, diag_r, cross, free, a_inv, coupled):
+    """A rotating node's 6x6 block [[A, X], [X^T, C]] (translation A = diag[:, i], rotation
+    C = diag_r[i], coupling X = cross[i]), by its Schur complement S = C - X^T A^-1 X: into
+    a_inv (6, n) A^-1, and coupled (15, n) W = A^-1 X (9, row-major) and S^-1 (6). A fixed
+    node's are zero."""
+    n = diag.shape[1]
+    w, sym = np.empty((3, 3)), np.empty(6)
+    for i in range(n):
+        if not (free[i] and free[3 * n + i]):
+            a_inv[:, i] = 0.0
+            coupled[:, i] = 0.0
+            continue
+        ai = _sym3_inverse(diag[0, i], diag[1, i], diag[2, i], diag[3, i], diag[4, i], diag[5, i])
+        for e in range(6):
+            a_inv[e, i] = ai[e]
+        # W = A^-1 X, column by column
+        for q in range(3):
+            x0, x1, x2 = cross[i, 0, q], cross[i, 1, q], cross[i, 2, q]
+            w[0, q] = ai[0] * x0 + ai[1] * x1 + ai[2] * x2
+            w[1, q] = ai[1] * x0 + ai[3] * x1 + ai[4] * x2
+            w[2, q] = ai[2] * x0 + ai[4] * x1 + ai[5] * x2
+        for p in range(3):
+            for q in range(3):
+                coupled[3 * p + q, i] = w[p, q]
+        # S = C - X^T W (symmetric), its inverse
+        e = 0
+        for p in range(3):
+            for q in range(p, 3):
+                sym[e] = diag_r[i, e] - (
+                    cross[i, 0, p] * w[0, q] + cross[i, 1, p] * w[1, q] + cross[i, 2, p] * w[2, q]
+                )
+                e += 1
+        si = _sym3_inverse(sym[0], sym[1], sym[2], sym[3], sym[4], sym[5])
+        for e in range(6):
+            coupled[9 + e, i] = si[e]
 
 
 # -- rotation matrices R[i] (one per node or body) on vectors -------------------------------
@@ -127,18 +175,36 @@ def turn_back(R, i, x, y, z):
     )
 
 
+# -- the layout of the unknowns ---------------------------------------------------------------
+# Node translations are stored component-major, [vx (n), vy (n), vz (n)], then the node
+# rotations the same way, then 6 per body (v, w). The links are sorted into runs whose child
+# and parent nodes are both consecutive (a grid's rows, by direction), so that a run's loop
+# reads and writes contiguous memory and compiles to vector instructions: the link passes
+# run 2-4x faster than a per-link gather and scatter (docs/msd.md, "Speed").
+@njit(inline="always")
+def nodes_view(v, n):
+    """The (3, n) node-translation part of a flat vector."""
+    return v[: 3 * n].reshape((3, n))
+
+
+@njit(inline="always")
+def rotations_view(v, n, n_rot):
+    """The (3, n_rot) node-rotation part of a flat vector."""
+    return v[3 * n : 3 * n + 3 * n_rot].reshape((3, n_rot))
+
+
 # -- contact sides ---------------------------------------------------------------------------
 @njit(inline="always")
-def point_velocity(u, body_off, rot_off, node, body, arm, k):
+def point_velocity(u, n, body_off, rot_off, node, body, arm, k):
     """Velocity of a contact side's point: a node's (v, plus w x r where nodes rotate,
     ``rot_off`` >= 0: the contact is on the sphere's surface), a body point's (v + w x r), or
     the world's (0)."""
     if node >= 0:
-        vx, vy, vz = u[3 * node], u[3 * node + 1], u[3 * node + 2]
+        vx, vy, vz = u[node], u[n + node], u[2 * n + node]
         if rot_off < 0:
             return vx, vy, vz
-        o = rot_off + 3 * node
-        wx, wy, wz = u[o], u[o + 1], u[o + 2]
+        o = rot_off + node
+        wx, wy, wz = u[o], u[o + n], u[o + 2 * n]
     elif body < 0:
         return 0.0, 0.0, 0.0
     else:
@@ -149,77 +215,151 @@ def point_velocity(u, body_off, rot_off, node, body, arm, k):
     return vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, vz + wx * ry - wy * rx
 
 
+# Contacts come in two kinds, stored in that order: point contacts (side A a node or a body
+# point) and then, in surface contact, triangle contacts (side A a point of a surface
+# triangle). Each kind has its own loop: one loop that branches between them, or helpers that
+# take the contacts tuple, run 2-3x slower (numba then keeps reference counts in the loop).
 @njit(inline="always")
-def side_a_velocity(u, body_off, rot_off, contacts, ci):
-    """Velocity of contact ci's side-A point: a node's, a body point's, or a point of a
-    surface triangle (its nodes' velocities weighted by the point's barycentric coordinates;
-    the triangle is the nodes' shell and does not turn with them)."""
-    node = contacts[0][ci]
-    if node != TRIANGLE:
-        return point_velocity(u, body_off, rot_off, node, contacts[1][ci], contacts[2], ci)
-    tri, bary = contacts[11], contacts[12]
-    vx = vy = vz = 0.0
-    for k in range(3):
-        j, w = 3 * tri[ci, k], bary[ci, k]
-        vx += w * u[j]
-        vy += w * u[j + 1]
-        vz += w * u[j + 2]
-    return vx, vy, vz
+def triangle_start(c_node):
+    """Index of the first triangle contact (the contacts' count where there is none)."""
+    k = c_node.shape[0]
+    while k > 0 and c_node[k - 1] == TRIANGLE:
+        k -= 1
+    return k
 
 
 @njit(inline="always")
-def contact_motion(u, h, body_off, rot_off, contacts, ci):
-    """Contact ci over the step: relative displacement h u_rel (3), its normal part, and the
-    gap at the end of the step (linear in u; a penetration under SKIN does not count)."""
-    c_normal, c_gap = contacts[5], contacts[6]
-    ua = side_a_velocity(u, body_off, rot_off, contacts, ci)
-    ub = point_velocity(u, body_off, rot_off, WORLD, contacts[3][ci], contacts[4], ci)
+def _relative_motion(ua, ub, h, c_normal, c_gap, ci):
     dx, dy, dz = h * (ua[0] - ub[0]), h * (ua[1] - ub[1]), h * (ua[2] - ub[2])
     dn = c_normal[ci, 0] * dx + c_normal[ci, 1] * dy + c_normal[ci, 2] * dz
     return dx, dy, dz, dn, c_gap[ci] + dn + SKIN
 
 
 @njit(inline="always")
-def add_to_sides(g, body_off, rot_off, contacts, ci, fx, fy, fz, scale):
-    """g += scale J^T f for contact ci: f on side A, -f on side B."""
-    node = contacts[0][ci]
-    if node == TRIANGLE:
-        tri, bary = contacts[11], contacts[12]
-        for k in range(3):
-            j, w = 3 * tri[ci, k], scale * bary[ci, k]
-            g[j] += w * fx
-            g[j + 1] += w * fy
-            g[j + 2] += w * fz
-    else:
-        _add_to_side(
-            g, body_off, rot_off, node, contacts[1][ci], contacts[2], ci, fx, fy, fz, scale
-        )
-    _add_to_side(g, body_off, rot_off, WORLD, contacts[3][ci], contacts[4], ci, fx, fy, fz, -scale)
+def contact_motion(
+    u, n, h, body_off, rot_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap
+):
+    """Point contact ci over the step: relative displacement h u_rel (3), its normal part,
+    and the gap at the end of the step (linear in u; a penetration under SKIN does not
+    count)."""
+    ua = point_velocity(u, n, body_off, rot_off, c_node[ci], c_body_a[ci], c_arm_a, ci)
+    ub = point_velocity(u, n, body_off, rot_off, WORLD, c_body_b[ci], c_arm_b, ci)
+    return _relative_motion(ua, ub, h, c_normal, c_gap, ci)
 
 
 @njit(inline="always")
-def _add_to_side(g, body_off, rot_off, node, body, arm, k, fx, fy, fz, sign):
+def triangle_velocity(u, n, tri, bary, ci):
+    """Velocity of a surface triangle's point: its nodes' velocities weighted by the point's
+    barycentric coordinates (the triangle is the nodes' shell: it does not turn with them)."""
+    i, j, k = tri[ci, 0], tri[ci, 1], tri[ci, 2]
+    wi, wj, wk = bary[ci, 0], bary[ci, 1], bary[ci, 2]
+    return (
+        wi * u[i] + wj * u[j] + wk * u[k],
+        wi * u[n + i] + wj * u[n + j] + wk * u[n + k],
+        wi * u[2 * n + i] + wj * u[2 * n + j] + wk * u[2 * n + k],
+    )
+
+
+@njit(inline="always")
+def triangle_motion(u, n, h, body_off, ci, tri, bary, c_body_b, c_arm_b, c_normal, c_gap):
+    """Triangle contact ci over the step, as contact_motion."""
+    ua = triangle_velocity(u, n, tri, bary, ci)
+    ub = point_velocity(u, n, body_off, -1, WORLD, c_body_b[ci], c_arm_b, ci)
+    return _relative_motion(ua, ub, h, c_normal, c_gap, ci)
+
+
+@njit(inline="always")
+def _add_point_contact(
+    g, n, body_off, rot_off, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, fx, fy, fz, scale
+):
+    """g += scale J^T f for point contact ci: f on side A, -f on side B."""
+    _add_to_side(g, n, body_off, rot_off, c_node[ci], c_body_a[ci], c_arm_a, ci, fx, fy, fz, scale)
+    _add_to_side(g, n, body_off, rot_off, WORLD, c_body_b[ci], c_arm_b, ci, fx, fy, fz, -scale)
+
+
+@njit(inline="always")
+def _add_weighted(g, n, j, w, fx, fy, fz):
+    g[j] += w * fx
+    g[n + j] += w * fy
+    g[2 * n + j] += w * fz
+
+
+@njit(inline="always")
+def _add_triangle_contact(g, n, body_off, ci, tri, bary, c_body_b, c_arm_b, fx, fy, fz, scale):
+    """g += scale J^T f for triangle contact ci: f spread to the triangle's nodes by the
+    point's weights, -f on the body."""
+    _add_weighted(g, n, tri[ci, 0], scale * bary[ci, 0], fx, fy, fz)
+    _add_weighted(g, n, tri[ci, 1], scale * bary[ci, 1], fx, fy, fz)
+    _add_weighted(g, n, tri[ci, 2], scale * bary[ci, 2], fx, fy, fz)
+    _add_to_side(g, n, body_off, -1, WORLD, c_body_b[ci], c_arm_b, ci, fx, fy, fz, -scale)
+
+
+@njit(inline="always")
+def _contact_law(kap, mu, lam, nx, ny, nz, sx, sy, sz, dx, dy, dz, dn, gap):
+    """A contact's energy, force on side A (3) and Hessian block in the relative displacement
+    (6): the normal penalty 1/2 kappa min(g, 0)^2 and the friction's capped tangential spring
+    (slip s0 + the step's tangential motion; Coulomb's cap mu lambda)."""
+    energy = 0.0
+    fx = fy = fz = 0.0
+    s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+    if gap < 0.0:
+        energy += 0.5 * kap * gap * gap
+        f = kap * gap
+        fx, fy, fz = f * nx, f * ny, f * nz
+        s0, s1, s2 = kap * nx * nx, kap * nx * ny, kap * nx * nz
+        s3, s4, s5 = kap * ny * ny, kap * ny * nz, kap * nz * nz
+    cap = mu * lam / kap  # the slip at which friction reaches mu lambda
+    if cap > 0.0:
+        tx, ty, tz = sx + dx - dn * nx, sy + dy - dn * ny, sz + dz - dn * nz
+        t = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if t <= cap:  # sticking: a spring
+            energy += 0.5 * kap * t * t
+            q, p = kap, 0.0
+        else:  # sliding: the constant kinetic force mu lambda along the slip
+            energy += kap * cap * (t - 0.5 * cap)
+            q = kap * cap / t
+            p = q / (t * t)
+        fx, fy, fz = fx + q * tx, fy + q * ty, fz + q * tz
+        # q (I - n n^T) - p t t^T, t in the tangent plane
+        s0 += q * (1.0 - nx * nx) - p * tx * tx
+        s1 += -q * nx * ny - p * tx * ty
+        s2 += -q * nx * nz - p * tx * tz
+        s3 += q * (1.0 - ny * ny) - p * ty * ty
+        s4 += -q * ny * nz - p * ty * tz
+        s5 += q * (1.0 - nz * nz) - p * tz * tz
+    return energy, fx, fy, fz, s0, s1, s2, s3, s4, s5
+
+
+@njit(inline="always")
+def _store_contact(contact_s, contact_f, ci, law):
+    contact_s[ci, 0], contact_s[ci, 1], contact_s[ci, 2] = law[4], law[5], law[6]
+    contact_s[ci, 3], contact_s[ci, 4], contact_s[ci, 5] = law[7], law[8], law[9]
+    contact_f[ci, 0], contact_f[ci, 1], contact_f[ci, 2] = -law[1], -law[2], -law[3]
+
+
+@njit(inline="always")
+def _add_to_side(g, n, body_off, rot_off, node, body, arm, k, fx, fy, fz, sign):
     """g += sign J^T f for a contact side (a node: f, and r x f where nodes rotate; a body:
     f and r x f)."""
     if node >= 0:
-        g[3 * node] += sign * fx
-        g[3 * node + 1] += sign * fy
-        g[3 * node + 2] += sign * fz
+        g[node] += sign * fx
+        g[n + node] += sign * fy
+        g[2 * n + node] += sign * fz
         if rot_off < 0:
             return
-        o = rot_off + 3 * node
+        o, stride = rot_off + node, n
     elif body >= 0:
         o = body_off + 6 * body
         g[o] += sign * fx
         g[o + 1] += sign * fy
         g[o + 2] += sign * fz
-        o += 3
+        o, stride = o + 3, 1
     else:
         return
     rx, ry, rz = arm[k, 0], arm[k, 1], arm[k, 2]
     g[o] += sign * (ry * fz - rz * fy)
-    g[o + 1] += sign * (rz * fx - rx * fz)
-    g[o + 2] += sign * (rx * fy - ry * fx)
+    g[o + stride] += sign * (rz * fx - rx * fz)
+    g[o + 2 * stride] += sign * (rx * fy - ry * fx)
 
 
 @njit(inline="always")
@@ -241,58 +381,136 @@ def _add_body_block(block, b, arm, ci, S, scale):
             block[b, i, j] += scale * (ax * tx + ay * ty + az * tz)
 
 
+# -- Spring Joints, one run of links at a time --------------------------------------------------
+# Run r: links l0 .. l0 + L - 1, child nodes a0 + i, parent nodes b0 + i (runs: (R, 4) uint64,
+# unsigned so that the compiled indexing needs no negative-index wrap-around and vectorises).
+@njit(inline="always")
+def _spring_run(U, X, off, lo, hi, k, c, damp_n, damp_c, spring_h, W, h, l0, L, a0, b0, first):
+    """The run's springs (links.range_spring_1 on w = x_b - x_a - offset at the end of the
+    step) and dampers (links.axial_damper_1 along w at the start of the step, while the
+    spring acts): their energy, and h times their force on b into W (3, m); ``first``: also
+    the damper's direction and coefficient and the Hessian blocks h^2 K + h C into spring_h."""
+    energy = 0.0
+    hh = h * h
+    if first:
+        for i in range(L):
+            li, a, b = l0 + i, a0 + i, b0 + i
+            w0x = X[0, b] - X[0, a] - off[0, li]
+            w0y = X[1, b] - X[1, a] - off[1, li]
+            w0z = X[2, b] - X[2, a] - off[2, li]
+            length = math.sqrt(w0x * w0x + w0y * w0y + w0z * w0z)
+            inv = 1.0 / max(length, 1e-12)
+            nx, ny, nz = w0x * inv, w0y * inv, w0z * inv
+            acts = (length >= hi[li]) | ((lo[li] > 0.0) & (length <= lo[li]))
+            cd = c[li] if acts else 0.0
+            damp_n[0, li], damp_n[1, li], damp_n[2, li], damp_c[li] = nx, ny, nz, cd
+            rx, ry, rz = U[0, b] - U[0, a], U[1, b] - U[1, a], U[2, b] - U[2, a]
+            sp = range_spring_1(w0x + h * rx, w0y + h * ry, w0z + h * rz, lo[li], hi[li], k[li])
+            dm = axial_damper_1(w0x, w0y, w0z, 0.0, 0.0, 0.0, cd)
+            # (written out: a tuple indexed in a loop is kept in memory, and the loop scalar)
+            spring_h[0, li] = hh * sp[4] + h * dm[3]
+            spring_h[1, li] = hh * sp[5] + h * dm[4]
+            spring_h[2, li] = hh * sp[6] + h * dm[5]
+            spring_h[3, li] = hh * sp[7] + h * dm[6]
+            spring_h[4, li] = hh * sp[8] + h * dm[7]
+            spring_h[5, li] = hh * sp[9] + h * dm[8]
+            rate = nx * rx + ny * ry + nz * rz
+            along = cd * rate
+            energy += sp[0] + 0.5 * h * along * rate
+            W[0, li] = h * (sp[1] + along * nx)
+            W[1, li] = h * (sp[2] + along * ny)
+            W[2, li] = h * (sp[3] + along * nz)
+    else:
+        for i in range(L):
+            li, a, b = l0 + i, a0 + i, b0 + i
+            rx, ry, rz = U[0, b] - U[0, a], U[1, b] - U[1, a], U[2, b] - U[2, a]
+            sp = range_spring_1(
+                X[0, b] - X[0, a] - off[0, li] + h * rx,
+                X[1, b] - X[1, a] - off[1, li] + h * ry,
+                X[2, b] - X[2, a] - off[2, li] + h * rz,
+                lo[li], hi[li], k[li],
+            )  # fmt: skip
+            nx, ny, nz = damp_n[0, li], damp_n[1, li], damp_n[2, li]
+            rate = nx * rx + ny * ry + nz * rz
+            along = damp_c[li] * rate
+            energy += sp[0] + 0.5 * h * along * rate
+            W[0, li] = h * (sp[1] + along * nx)
+            W[1, li] = h * (sp[2] + along * ny)
+            W[2, li] = h * (sp[3] + along * nz)
+    return energy
+
+
+@njit(inline="always")
+def _scatter_run(G, W, l0, L, a0, b0, rows):
+    """G[:, b] += W[:, l], G[:, a] -= W[:, l] over a run (``rows`` components), as contiguous
+    loops (a run with b0 = a0 + 1 overlaps itself: one loop per end keeps them apart)."""
+    for d in range(rows):
+        for i in range(L):
+            G[d, a0 + i] -= W[d, l0 + i]
+        for i in range(L):
+            G[d, b0 + i] += W[d, l0 + i]
+
+
+@njit(inline="always")
+def _add_run(G, W, l0, L, a0, b0, rows):
+    """G[:, a] += W[:, l] and G[:, b] += W[:, l] over a run: a link's block on both ends'
+    diagonal."""
+    for d in range(rows):
+        for i in range(L):
+            G[d, a0 + i] += W[d, l0 + i]
+        for i in range(L):
+            G[d, b0 + i] += W[d, l0 + i]
+
+
 # -- the incremental potential ------------------------------------------------------------
 @njit
 def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first):
     """Phi(u), its gradient into ``grad``; the contacts' blocks and forces into ``work``.
 
     ``first``: also the step's link blocks and the nodes' diagonal blocks (into ``work``),
-    at this u. Tuples (see MsdSimulation._problem):
-      nodes    = (h, n_rot, m, drag, inertia, angular_drag, x0, force, R)
-      springs  = (a, b, offset, lo, hi, k, c)
+    at this u. Tuples (see MsdSimulation._step_once):
+      nodes    = (h, n_rot, m, drag, inertia, angular_drag, x0 (3, n), force (3, n), R)
+      springs  = (a, b, offset (3, m), lo, hi, k, c, runs)
       joints   = (a, b, d0, k, c, ks, cs, limit, kl, cl, theta0)
       bodies   = (mass (K, 6, 6), force (K, 6))
       contacts = (node, body_a, arm_a, body_b, arm_b, normal, gap, kappa, mu, slip0, lambda,
                   tri, bary): node TRIANGLE puts side A on triangle tri at weights bary
-      work     = (damp_n, damp_c, spring_h, rho, joint_h, joint_ht, diag, diag_r,
-                  contact_s, contact_f)
+      work     = (damp_n (3, m), damp_c, spring_h (6, m), rho, joint_h, joint_ht,
+                  diag (6, n), diag_r, contact_s, contact_f, link_w (3, m),
+                  diag_x (n_rot, 3, 3): a rotating node's translation-rotation block)
     """
     h, n_rot, m, drag, inertia, angular_drag, x0, force, R = nodes
-    damp_n, damp_c, spring_h, rho, joint_h, joint_ht, diag, diag_r, contact_s, contact_f = work
-    n = x0.shape[0]
+    damp_n, damp_c, spring_h, rho, joint_h, joint_ht, diag, diag_r = work[:8]
+    contact_s, contact_f, link_w, diag_x = work[8], work[9], work[10], work[11]
+    n = x0.shape[1]
     rot_off = 3 * n
     body_off = 3 * n + 3 * n_rot
     rot_c = rot_off if n_rot > 0 else -1  # contacts turn the nodes where they rotate
     hh = h * h
     energy = 0.0
     # Inertia, drag and applied forces of the nodes.
-    for i in range(n):
-        for d in range(3):
-            j = 3 * i + d
+    for d in range(3):
+        for i in range(n):
+            j = d * n + i
             dv = u[j] - u0[j]
-            energy += 0.5 * m[i] * dv * dv + 0.5 * drag[i] * u[j] * u[j] - h * force[i, d] * u[j]
-            grad[j] = m[i] * dv + drag[i] * u[j] - h * force[i, d]
-    for i in range(n_rot):
-        for d in range(3):
-            j = rot_off + 3 * i + d
+            energy += 0.5 * m[i] * dv * dv + 0.5 * drag[i] * u[j] * u[j] - h * force[d, i] * u[j]
+            grad[j] = m[i] * dv + drag[i] * u[j] - h * force[d, i]
+    for d in range(3):
+        for i in range(n_rot):
+            j = rot_off + d * n_rot + i
             dv = u[j] - u0[j]
             energy += 0.5 * inertia[i] * dv * dv + 0.5 * angular_drag[i] * u[j] * u[j]
             grad[j] = inertia[i] * dv + angular_drag[i] * u[j]
     if first:
         for i in range(n):
             md = m[i] + drag[i]
-            diag[i, 0], diag[i, 1], diag[i, 2], diag[i, 3], diag[i, 4], diag[i, 5] = (
-                md,
-                0.0,
-                0.0,
-                md,
-                0.0,
-                md,
-            )
+            diag[0, i], diag[1, i], diag[2, i] = md, 0.0, 0.0
+            diag[3, i], diag[4, i], diag[5, i] = md, 0.0, md
         for i in range(n_rot):
             md = inertia[i] + angular_drag[i]
             diag_r[i, 0], diag_r[i, 1], diag_r[i, 2] = md, 0.0, 0.0
             diag_r[i, 3], diag_r[i, 4], diag_r[i, 5] = md, 0.0, md
+        diag_x[:] = 0.0
     body_mass, body_force = bodies
     for b in range(body_mass.shape[0]):
         o = body_off + 6 * b
@@ -303,44 +521,23 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
             grad[o + r] = s - h * body_force[b, r]
             energy += 0.5 * s * (u[o + r] - u0[o + r]) - h * body_force[b, r] * u[o + r]
 
-    # Spring Joints: links.range_spring_1 on w = x_b - x_a - offset at the end of the step;
-    # the damper links.axial_damper_1 along w at the start of the step, while the spring acts.
-    la, lb, off, lo, hi, k, c = springs
-    for li in range(la.shape[0]):
-        a, b = la[li], lb[li]
-        w0x = x0[b, 0] - x0[a, 0] - off[li, 0]
-        w0y = x0[b, 1] - x0[a, 1] - off[li, 1]
-        w0z = x0[b, 2] - x0[a, 2] - off[li, 2]
-        rx, ry, rz = u[3 * b] - u[3 * a], u[3 * b + 1] - u[3 * a + 1], u[3 * b + 2] - u[3 * a + 2]
-        sp = range_spring_1(w0x + h * rx, w0y + h * ry, w0z + h * rz, lo[li], hi[li], k[li])
+    # Spring Joints, run by run.
+    U, G = nodes_view(u, n), nodes_view(grad, n)
+    off, lo, hi, k, c, runs = springs[2], springs[3], springs[4], springs[5], springs[6], springs[7]
+    for r in range(runs.shape[0]):
+        l0, L, a0, b0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3]
+        energy += _spring_run(
+            U, x0, off, lo, hi, k, c, damp_n, damp_c, spring_h, link_w, h, l0, L, a0, b0, first
+        )
+        _scatter_run(G, link_w, l0, L, a0, b0, 3)
         if first:
-            length = math.sqrt(w0x * w0x + w0y * w0y + w0z * w0z)
-            inv = 1.0 / max(length, 1e-12)
-            damp_n[li, 0], damp_n[li, 1], damp_n[li, 2] = w0x * inv, w0y * inv, w0z * inv
-            acts = length >= hi[li] or (lo[li] > 0.0 and length <= lo[li])
-            damp_c[li] = c[li] if acts else 0.0
-            dm = axial_damper_1(w0x, w0y, w0z, 0.0, 0.0, 0.0, damp_c[li])
-            for e in range(6):
-                v = hh * sp[4 + e] + h * dm[3 + e]
-                spring_h[li, e] = v
-                diag[a, e] += v
-                diag[b, e] += v
-        nx, ny, nz = damp_n[li, 0], damp_n[li, 1], damp_n[li, 2]
-        rate = nx * rx + ny * ry + nz * rz
-        along = damp_c[li] * rate
-        energy += sp[0] + 0.5 * h * along * rate
-        gx, gy, gz = h * (sp[1] + along * nx), h * (sp[2] + along * ny), h * (sp[3] + along * nz)
-        grad[3 * b] += gx
-        grad[3 * b + 1] += gy
-        grad[3 * b + 2] += gz
-        grad[3 * a] -= gx
-        grad[3 * a + 1] -= gy
-        grad[3 * a + 2] -= gz
+            _add_run(diag, spring_h, l0, L, a0, b0, 6)
 
     # Configurable Joints (child a, parent b): the anchor error e = R_b^T (x_a - x_b) - d0 in
-    # the parent's frame, linear drive + soft limit (links.angular_drive_1, soft_limit_1) and
-    # their dampers; the angular drive on the relative rotation vector.
+    # the parent's frame, linear drive + soft limit (links.drive_1, soft_limit_1) and their
+    # dampers; the angular drive on the relative rotation vector.
     ja, jb, d0, jk, jc, ks, cs, limit, kl, cl, theta0 = joints
+    Ur, Gr = rotations_view(u, n, n_rot), rotations_view(grad, n, n_rot)
     for li in range(ja.shape[0]):
         a, b = ja[li], jb[li]
         if first:  # the parent's anchor offset turned with it: rho = R_b d0 (world)
@@ -350,16 +547,15 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                 rho[li, 0], rho[li, 1], rho[li, 2] = d0[li, 0], d0[li, 1], d0[li, 2]
         px, py, pz = rho[li, 0], rho[li, 1], rho[li, 2]
         # rate of the world error: v_a - v_b + rho x w_b
-        vx, vy, vz = u[3 * a] - u[3 * b], u[3 * a + 1] - u[3 * b + 1], u[3 * a + 2] - u[3 * b + 2]
+        vx, vy, vz = U[0, a] - U[0, b], U[1, a] - U[1, b], U[2, a] - U[2, b]
         if n_rot > 0:
-            o = rot_off + 3 * b
-            wx, wy, wz = u[o], u[o + 1], u[o + 2]
+            wx, wy, wz = Ur[0, b], Ur[1, b], Ur[2, b]
             vx += py * wz - pz * wy
             vy += pz * wx - px * wz
             vz += px * wy - py * wx
-        ex = x0[a, 0] - x0[b, 0] - px + h * vx
-        ey = x0[a, 1] - x0[b, 1] - py + h * vy
-        ez = x0[a, 2] - x0[b, 2] - pz + h * vz
+        ex = x0[0, a] - x0[0, b] - px + h * vx
+        ey = x0[1, a] - x0[1, b] - py + h * vy
+        ez = x0[2, a] - x0[2, b] - pz + h * vz
         # into the parent's frame (R_b at the start of the step): e = R^T e_w
         if n_rot > 0:
             lx, ly, lz = turn_back(R, b, ex, ey, ez)
@@ -378,12 +574,12 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
             gx, gy, gz = turn(R, b, h * fx, h * fy, h * fz)
         else:
             gx, gy, gz = h * fx, h * fy, h * fz
-        grad[3 * a] += gx
-        grad[3 * a + 1] += gy
-        grad[3 * a + 2] += gz
-        grad[3 * b] -= gx
-        grad[3 * b + 1] -= gy
-        grad[3 * b + 2] -= gz
+        G[0, a] += gx
+        G[1, a] += gy
+        G[2, a] += gz
+        G[0, b] -= gx
+        G[1, b] -= gy
+        G[2, b] -= gz
         if first:
             # h^2 (k + k_l active) + h (c + c_l active) per parent axis, turned to the world
             base = hh * jk[li] + h * jc[li]
@@ -405,17 +601,15 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                 joint_h[li, 0], joint_h[li, 1], joint_h[li, 2] = s0, 0.0, 0.0
                 joint_h[li, 3], joint_h[li, 4], joint_h[li, 5] = s1, 0.0, s2
             for e in range(6):
-                diag[a, e] += joint_h[li, e]
-                diag[b, e] += joint_h[li, e]
+                diag[e, a] += joint_h[li, e]
+                diag[e, b] += joint_h[li, e]
         if n_rot > 0:
-            o = rot_off + 3 * b
-            # the parent's rotation moves its anchor: J^T f = f x rho... d(rho x w)/dw = [rho]x
-            grad[o] += gy * pz - gz * py
-            grad[o + 1] += gz * px - gx * pz
-            grad[o + 2] += gx * py - gy * px
+            # the parent's rotation moves its anchor: d(rho x w)/dw = [rho]x, J^T g = g x rho
+            Gr[0, b] += gy * pz - gz * py
+            Gr[1, b] += gz * px - gx * pz
+            Gr[2, b] += gx * py - gy * px
             # angular drive on theta = theta0 + h (w_a - w_b) (world), damper c_s on w_a - w_b
-            oa = rot_off + 3 * a
-            tx, ty, tz = u[oa] - u[o], u[oa + 1] - u[o + 1], u[oa + 2] - u[o + 2]
+            tx, ty, tz = Ur[0, a] - Ur[0, b], Ur[1, a] - Ur[1, b], Ur[2, a] - Ur[2, b]
             ad = drive_1(
                 theta0[li, 0] + h * tx, theta0[li, 1] + h * ty, theta0[li, 2] + h * tz, ks[li]
             )
@@ -423,88 +617,74 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
             g0 = h * (ad[1] + cs[li] * tx)
             g1 = h * (ad[2] + cs[li] * ty)
             g2 = h * (ad[3] + cs[li] * tz)
-            grad[oa] += g0
-            grad[oa + 1] += g1
-            grad[oa + 2] += g2
-            grad[o] -= g0
-            grad[o + 1] -= g1
-            grad[o + 2] -= g2
+            Gr[0, a] += g0
+            Gr[1, a] += g1
+            Gr[2, a] += g2
+            Gr[0, b] -= g0
+            Gr[1, b] -= g1
+            Gr[2, b] -= g2
             if first:
                 st = hh * ks[li] + h * cs[li]
                 joint_ht[li] = st
                 _add_cross_sym(diag_r, b, joint_h, li, px, py, pz, 1.0)
+                _add_cross(diag_x, b, joint_h, li, px, py, pz, 1.0)
                 for e in (0, 3, 5):
                     diag_r[a, e] += st
                     diag_r[b, e] += st
 
-    # Contacts.
-    c_normal, c_kappa, c_mu, c_slip0, c_lambda = (
-        contacts[5],
-        contacts[7],
-        contacts[8],
-        contacts[9],
-        contacts[10],
-    )
-    for ci in range(c_normal.shape[0]):
-        dx, dy, dz, dn, gap = contact_motion(u, h, body_off, rot_c, contacts, ci)
-        nx, ny, nz = c_normal[ci, 0], c_normal[ci, 1], c_normal[ci, 2]
-        kap = c_kappa[ci]
-        fx = fy = fz = 0.0
-        s0 = s1 = s2 = s3 = s4 = s5 = 0.0
-        if gap < 0.0:
-            energy += 0.5 * kap * gap * gap
-            f = kap * gap
-            fx, fy, fz = f * nx, f * ny, f * nz
-            s0, s1, s2 = kap * nx * nx, kap * nx * ny, kap * nx * nz
-            s3, s4, s5 = kap * ny * ny, kap * ny * nz, kap * nz * nz
-        cap = c_mu[ci] * c_lambda[ci] / kap  # the slip at which friction reaches mu lambda
-        if cap > 0.0:
-            tx = c_slip0[ci, 0] + dx - dn * nx
-            ty = c_slip0[ci, 1] + dy - dn * ny
-            tz = c_slip0[ci, 2] + dz - dn * nz
-            t = math.sqrt(tx * tx + ty * ty + tz * tz)
-            if t <= cap:  # sticking: a spring
-                energy += 0.5 * kap * t * t
-                q, p = kap, 0.0
-            else:  # sliding: the constant kinetic force mu lambda along the slip
-                energy += kap * cap * (t - 0.5 * cap)
-                q = kap * cap / t
-                p = q / (t * t)
-            fx, fy, fz = fx + q * tx, fy + q * ty, fz + q * tz
-            # q (I - n n^T) - p t t^T, t in the tangent plane
-            s0 += q * (1.0 - nx * nx) - p * tx * tx
-            s1 += -q * nx * ny - p * tx * ty
-            s2 += -q * nx * nz - p * tx * tz
-            s3 += q * (1.0 - ny * ny) - p * ty * ty
-            s4 += -q * ny * nz - p * ty * tz
-            s5 += q * (1.0 - nz * nz) - p * tz * tz
-        contact_s[ci, 0], contact_s[ci, 1], contact_s[ci, 2] = s0, s1, s2
-        contact_s[ci, 3], contact_s[ci, 4], contact_s[ci, 5] = s3, s4, s5
-        contact_f[ci, 0], contact_f[ci, 1], contact_f[ci, 2] = -fx, -fy, -fz
-        add_to_sides(grad, body_off, rot_c, contacts, ci, fx, fy, fz, h)
+    # Contacts: point contacts, then triangle contacts.
+    c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap, c_kappa, c_mu = contacts[:9]
+    c_slip0, c_lambda, tri, bary = contacts[9:]
+    split = triangle_start(c_node)
+    for ci in range(split):
+        dx, dy, dz, dn, gap = contact_motion(
+            u, n, h, body_off, rot_c, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b,
+            c_normal, c_gap,
+        )  # fmt: skip
+        law = _contact_law(
+            c_kappa[ci], c_mu[ci], c_lambda[ci], c_normal[ci, 0], c_normal[ci, 1],
+            c_normal[ci, 2], c_slip0[ci, 0], c_slip0[ci, 1], c_slip0[ci, 2], dx, dy, dz, dn, gap,
+        )  # fmt: skip
+        energy += law[0]
+        _store_contact(contact_s, contact_f, ci, law)
+        _add_point_contact(
+            grad, n, body_off, rot_c, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b,
+            law[1], law[2], law[3], h,
+        )  # fmt: skip
+    for ci in range(split, c_node.shape[0]):
+        dx, dy, dz, dn, gap = triangle_motion(
+            u, n, h, body_off, ci, tri, bary, c_body_b, c_arm_b, c_normal, c_gap
+        )
+        law = _contact_law(
+            c_kappa[ci], c_mu[ci], c_lambda[ci], c_normal[ci, 0], c_normal[ci, 1],
+            c_normal[ci, 2], c_slip0[ci, 0], c_slip0[ci, 1], c_slip0[ci, 2], dx, dy, dz, dn, gap,
+        )  # fmt: skip
+        energy += law[0]
+        _store_contact(contact_s, contact_f, ci, law)
+        _add_triangle_contact(
+            grad, n, body_off, ci, tri, bary, c_body_b, c_arm_b, law[1], law[2], law[3], h
+        )
     return energy
 
 
-@njit(**NO_REASSOC)
-def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work, free):
-    """out = H p, for the blocks that ``evaluate`` left in ``work``; fixed entries are 0."""
-    h, n_rot, m, drag, inertia, angular_drag, x0, force, R = nodes
-    damp_n, damp_c, spring_h, rho, joint_h, joint_ht, diag, diag_r, contact_s, contact_f = work
-    n = x0.shape[0]
+@njit
+def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work):
+    """out = H p, for the blocks that ``evaluate`` left in ``work`` (a fixed unknown's entry
+    is whatever it is: the preconditioner's zero there keeps it out of every solve)."""
+    h, n_rot, m, drag, inertia, angular_drag, x0 = nodes[:7]
+    rho, joint_h, joint_ht = work[3], work[4], work[5]
+    contact_s, link_w, spring_h = work[8], work[10], work[2]
+    n = x0.shape[1]
     rot_off = 3 * n
     body_off = 3 * n + 3 * n_rot
     rot_c = rot_off if n_rot > 0 else -1  # contacts turn the nodes where they rotate
-    for i in range(n):
-        md = m[i] + drag[i]
-        out[3 * i], out[3 * i + 1], out[3 * i + 2] = (
-            md * p[3 * i],
-            md * p[3 * i + 1],
-            md * p[3 * i + 2],
-        )
-    for i in range(n_rot):
-        md = inertia[i] + angular_drag[i]
-        for d in range(3):
-            out[rot_off + 3 * i + d] = md * p[rot_off + 3 * i + d]
+    for d in range(3):
+        for i in range(n):
+            out[d * n + i] = (m[i] + drag[i]) * p[d * n + i]
+    for d in range(3):
+        for i in range(n_rot):
+            j = rot_off + d * n_rot + i
+            out[j] = (inertia[i] + angular_drag[i]) * p[j]
     body_mass = bodies[0]
     for b in range(body_mass.shape[0]):
         o = body_off + 6 * b
@@ -513,112 +693,168 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work, free):
             for c in range(6):
                 s += body_mass[b, r, c] * p[o + c]
             out[o + r] = s
-    la, lb = springs[0], springs[1]
-    for li in range(la.shape[0]):
-        a, b = la[li], lb[li]
-        w = _sym_mul(
-            spring_h,
-            li,
-            p[3 * b] - p[3 * a],
-            p[3 * b + 1] - p[3 * a + 1],
-            p[3 * b + 2] - p[3 * a + 2],
-        )
-        out[3 * b] += w[0]
-        out[3 * b + 1] += w[1]
-        out[3 * b + 2] += w[2]
-        out[3 * a] -= w[0]
-        out[3 * a + 1] -= w[1]
-        out[3 * a + 2] -= w[2]
+    P, Q = nodes_view(p, n), nodes_view(out, n)
+    runs = springs[7]
+    S, W = spring_h, link_w
+    for r in range(runs.shape[0]):
+        l0, L, a0, b0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3]
+        for i in range(L):
+            li, a, b = l0 + i, a0 + i, b0 + i
+            px, py, pz = P[0, b] - P[0, a], P[1, b] - P[1, a], P[2, b] - P[2, a]
+            W[0, li] = S[0, li] * px + S[1, li] * py + S[2, li] * pz
+            W[1, li] = S[1, li] * px + S[3, li] * py + S[4, li] * pz
+            W[2, li] = S[2, li] * px + S[4, li] * py + S[5, li] * pz
+        _scatter_run(Q, W, l0, L, a0, b0, 3)
     ja, jb = joints[0], joints[1]
+    Pr, Or = rotations_view(p, n, n_rot), rotations_view(out, n, n_rot)
     for li in range(ja.shape[0]):
         a, b = ja[li], jb[li]
-        vx, vy, vz = p[3 * a] - p[3 * b], p[3 * a + 1] - p[3 * b + 1], p[3 * a + 2] - p[3 * b + 2]
+        vx, vy, vz = P[0, a] - P[0, b], P[1, a] - P[1, b], P[2, a] - P[2, b]
         if n_rot > 0:
-            o = rot_off + 3 * b
             px, py, pz = rho[li, 0], rho[li, 1], rho[li, 2]
-            vx += py * p[o + 2] - pz * p[o + 1]
-            vy += pz * p[o] - px * p[o + 2]
-            vz += px * p[o + 1] - py * p[o]
+            vx += py * Pr[2, b] - pz * Pr[1, b]
+            vy += pz * Pr[0, b] - px * Pr[2, b]
+            vz += px * Pr[1, b] - py * Pr[0, b]
         t = _sym_mul(joint_h, li, vx, vy, vz)
-        out[3 * a] += t[0]
-        out[3 * a + 1] += t[1]
-        out[3 * a + 2] += t[2]
-        out[3 * b] -= t[0]
-        out[3 * b + 1] -= t[1]
-        out[3 * b + 2] -= t[2]
+        Q[0, a] += t[0]
+        Q[1, a] += t[1]
+        Q[2, a] += t[2]
+        Q[0, b] -= t[0]
+        Q[1, b] -= t[1]
+        Q[2, b] -= t[2]
         if n_rot > 0:
-            o = rot_off + 3 * b
-            oa = rot_off + 3 * a
-            out[o] += t[1] * pz - t[2] * py
-            out[o + 1] += t[2] * px - t[0] * pz
-            out[o + 2] += t[0] * py - t[1] * px
+            Or[0, b] += t[1] * pz - t[2] * py
+            Or[1, b] += t[2] * px - t[0] * pz
+            Or[2, b] += t[0] * py - t[1] * px
             st = joint_ht[li]
             for d in range(3):
-                g = st * (p[oa + d] - p[o + d])
-                out[oa + d] += g
-                out[o + d] -= g
+                g = st * (Pr[d, a] - Pr[d, b])
+                Or[d, a] += g
+                Or[d, b] -= g
     hh = h * h
-    c_body_b, c_arm_b = contacts[3], contacts[4]
-    for ci in range(c_body_b.shape[0]):
-        ua = side_a_velocity(p, body_off, rot_c, contacts, ci)
-        ub = point_velocity(p, body_off, rot_c, WORLD, c_body_b[ci], c_arm_b, ci)
+    c_node, c_body_a, c_arm_a, c_body_b, c_arm_b = contacts[:5]
+    tri, bary = contacts[11], contacts[12]
+    split = triangle_start(c_node)
+    for ci in range(split):
+        ua = point_velocity(p, n, body_off, rot_c, c_node[ci], c_body_a[ci], c_arm_a, ci)
+        ub = point_velocity(p, n, body_off, rot_c, WORLD, c_body_b[ci], c_arm_b, ci)
         t = _sym_mul(contact_s, ci, ua[0] - ub[0], ua[1] - ub[1], ua[2] - ub[2])
-        add_to_sides(out, body_off, rot_c, contacts, ci, hh * t[0], hh * t[1], hh * t[2], 1.0)
-    for j in range(out.shape[0]):
-        if not free[j]:
-            out[j] = 0.0
+        _add_point_contact(
+            out, n, body_off, rot_c, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b,
+            hh * t[0], hh * t[1], hh * t[2], 1.0,
+        )  # fmt: skip
+    for ci in range(split, c_node.shape[0]):
+        ua = triangle_velocity(p, n, tri, bary, ci)
+        ub = point_velocity(p, n, body_off, -1, WORLD, c_body_b[ci], c_arm_b, ci)
+        t = _sym_mul(contact_s, ci, ua[0] - ub[0], ua[1] - ub[1], ua[2] - ub[2])
+        _add_triangle_contact(
+            out, n, body_off, ci, tri, bary, c_body_b, c_arm_b, hh * t[0], hh * t[1], hh * t[2],
+            1.0,
+        )  # fmt: skip
 
 
 @njit
-def preconditioner(h, n_rot, bodies, contacts, work, scratch, node_inv, rot_inv, body_inv):
-    """Inverses of the Hessian's diagonal blocks: 3x3 per node (and per node rotation),
-    6x6 per body."""
+def _sym_inverse_columns(S, out):
+    """Inverse of each symmetric 3x3 block, stored as the columns of S (6, n), into ``out``."""
+    for i in range(S.shape[1]):
+        a, b, c, d, e, f = S[0, i], S[1, i], S[2, i], S[3, i], S[4, i], S[5, i]
+        c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+        det = a * c00 + b * c01 + c * c02
+        inv = 1.0 / det if det != 0.0 else 0.0
+        out[0, i], out[1, i], out[2, i] = c00 * inv, c01 * inv, c02 * inv
+        out[3, i] = (a * f - c * c) * inv
+        out[4, i] = (b * c - a * e) * inv
+        out[5, i] = (a * d - b * b) * inv
+
+
+@njit
+def preconditioner(
+    h, n_rot, bodies, contacts, work, free, scratch, node_inv, body_inv, coupled_inv
+):
+    """Inverses of the Hessian's diagonal blocks: 3x3 per node (node_inv), or where nodes
+    rotate 6x6 per node, its translation and rotation together (node_inv and coupled_inv,
+    see _coupled_inverse); 6x6 per body. Zero for the fixed unknowns: no solve moves them."""
     diag, diag_r, contact_s = work[6], work[7], work[8]
+    n = diag.shape[1]
     scratch[:] = diag
-    body_off = 3 * diag.shape[0] + 3 * n_rot
+    body_off = 3 * n + 3 * n_rot
     hh = h * h
     blocks = bodies[0].copy()
-    c_node, c_body_a, c_arm_a, c_body_b, c_arm_b = contacts[:5]
-    tri, bary = contacts[11], contacts[12]
+    c_node, c_body_a, c_arm_a, c_body_b = contacts[0], contacts[1], contacts[2], contacts[3]
+    c_arm_b, tri, bary = contacts[4], contacts[11], contacts[12]
     for ci in range(c_node.shape[0]):
         i = c_node[ci]
         if i >= 0:
             for e in range(6):
-                scratch[i, e] += hh * contact_s[ci, e]
+                scratch[e, i] += hh * contact_s[ci, e]
         elif i == TRIANGLE:  # the diagonal blocks w_k^2 S of the triangle's nodes
             for k in range(3):
                 w2 = hh * bary[ci, k] * bary[ci, k]
                 for e in range(6):
-                    scratch[tri[ci, k], e] += w2 * contact_s[ci, e]
+                    scratch[e, tri[ci, k]] += w2 * contact_s[ci, e]
         elif c_body_a[ci] >= 0:
             _add_body_block(blocks, c_body_a[ci], c_arm_a, ci, contact_s, hh)
         if c_body_b[ci] >= 0:
             _add_body_block(blocks, c_body_b[ci], c_arm_b, ci, contact_s, hh)
-    _sym_inverse_into(scratch, node_inv)
-    if n_rot > 0:  # a touching node's rotation: [r]x^T S [r]x of its contact point's arm
+    if n_rot == 0:
+        _sym_inverse_columns(scratch, node_inv)
+        for i in range(n):
+            if not free[i]:
+                for e in range(6):
+                    node_inv[e, i] = 0.0
+    if n_rot > 0:
+        # A rotating node's translation and rotation, one 6x6 block: its joints' anchors and
+        # its contacts (on the sphere's surface) couple the two strongly (a link's anchor
+        # sits a spacing away), and two 3x3 blocks left CG 2x the iterations (measured).
         rot_blocks = diag_r.copy()
+        cross = work[11].copy()
         for ci in range(c_node.shape[0]):
             i = c_node[ci]
             if i >= 0:
                 a = c_arm_a
                 _add_cross_sym(rot_blocks, i, contact_s, ci, a[ci, 0], a[ci, 1], a[ci, 2], hh)
-        _sym_inverse_into(rot_blocks, rot_inv)
+                _add_cross(cross, i, contact_s, ci, a[ci, 0], a[ci, 1], a[ci, 2], hh)
+        _coupled_inverse(scratch, rot_blocks, cross, free, node_inv, coupled_inv)
     for b in range(blocks.shape[0]):
-        body_inv[b] = np.linalg.inv(blocks[b])
+        if free[body_off + 6 * b]:
+            body_inv[b] = np.linalg.inv(blocks[b])
+        else:
+            body_inv[b] = 0.0
     return body_off
 
 
 @njit
-def precondition(r, z, n, n_rot, node_inv, rot_inv, body_inv, free):
-    """z = P^-1 r (fixed entries 0); returns max |z| [m/s]."""
-    for i in range(n):
-        w = _sym_mul(node_inv, i, r[3 * i], r[3 * i + 1], r[3 * i + 2])
-        z[3 * i], z[3 * i + 1], z[3 * i + 2] = w[0], w[1], w[2]
-    o = 3 * n
-    for i in range(n_rot):
-        j = o + 3 * i
-        w = _sym_mul(rot_inv, i, r[j], r[j + 1], r[j + 2])
-        z[j], z[j + 1], z[j + 2] = w[0], w[1], w[2]
+def precondition(r, z, n, n_rot, node_inv, body_inv, coupled_inv):
+    """z = P^-1 r (fixed entries 0, as P^-1 is there); returns max |z| [m/s]."""
+    out = 0.0
+    R, Z, S = nodes_view(r, n), nodes_view(z, n), node_inv
+    if n_rot == 0:
+        for i in range(n):
+            rx, ry, rz = R[0, i], R[1, i], R[2, i]
+            zx = S[0, i] * rx + S[1, i] * ry + S[2, i] * rz
+            zy = S[1, i] * rx + S[3, i] * ry + S[4, i] * rz
+            zz = S[2, i] * rx + S[4, i] * ry + S[5, i] * rz
+            Z[0, i], Z[1, i], Z[2, i] = zx, zy, zz
+            out = max(out, abs(zx), abs(zy), abs(zz))
+    else:  # translation and rotation together: z_r = S^-1 (r_r - W^T r_t), z_t = A^-1 r_t - W z_r
+        A, C = node_inv, coupled_inv
+        for i in range(n):
+            t0, t1, t2 = r[i], r[n + i], r[2 * n + i]
+            q0 = r[3 * n + i] - (C[0, i] * t0 + C[3, i] * t1 + C[6, i] * t2)
+            q1 = r[4 * n + i] - (C[1, i] * t0 + C[4, i] * t1 + C[7, i] * t2)
+            q2 = r[5 * n + i] - (C[2, i] * t0 + C[5, i] * t1 + C[8, i] * t2)
+            w0 = C[9, i] * q0 + C[10, i] * q1 + C[11, i] * q2
+            w1 = C[10, i] * q0 + C[12, i] * q1 + C[13, i] * q2
+            w2 = C[11, i] * q0 + C[13, i] * q1 + C[14, i] * q2
+            y0 = A[0, i] * t0 + A[1, i] * t1 + A[2, i] * t2
+            y1 = A[1, i] * t0 + A[3, i] * t1 + A[4, i] * t2
+            y2 = A[2, i] * t0 + A[4, i] * t1 + A[5, i] * t2
+            y0 -= C[0, i] * w0 + C[1, i] * w1 + C[2, i] * w2
+            y1 -= C[3, i] * w0 + C[4, i] * w1 + C[5, i] * w2
+            y2 -= C[6, i] * w0 + C[7, i] * w1 + C[8, i] * w2
+            z[i], z[n + i], z[2 * n + i] = y0, y1, y2
+            z[3 * n + i], z[4 * n + i], z[5 * n + i] = w0, w1, w2
+            out = max(out, abs(y0), abs(y1), abs(y2), abs(w0), abs(w1), abs(w2))
     o = 3 * n + 3 * n_rot
     for b in range(body_inv.shape[0]):
         for i in range(6):
@@ -626,13 +862,19 @@ def precondition(r, z, n, n_rot, node_inv, rot_inv, body_inv, free):
             for j in range(6):
                 s += body_inv[b, i, j] * r[o + 6 * b + j]
             z[o + 6 * b + i] = s
-    out = 0.0
-    for j in range(z.shape[0]):
-        if free[j]:
-            out = max(out, abs(z[j]))
-        else:
-            z[j] = 0.0
+            out = max(out, abs(s))
     return out
+
+
+@njit
+def cg_update(alpha, q, hp, d, r, z, n, n_rot, node_inv, body_inv, coupled_inv):
+    """One CG iteration's vector work in one pass: d += alpha q, r -= alpha H q, z = P^-1 r.
+    Returns (max |z| [m/s], r . z)."""
+    for j in range(d.shape[0]):
+        d[j] += alpha * q[j]
+        r[j] -= alpha * hp[j]
+    out = precondition(r, z, n, n_rot, node_inv, body_inv, coupled_inv)
+    return out, dot(r, z)
 
 
 @njit
@@ -659,21 +901,21 @@ def solve_step(
 ):
     """Minimise Phi from the guess ``u`` (fixed entries already set); ``u`` holds the answer.
 
-    settings = (tol [m/s], max_newton, max_cg); stats[:] = Newton iterations, CG iterations,
-    converged (1/0), final residual [m/s].
+    settings = (tol [m/s], rtol, max_newton, max_cg); stats[:] = Newton iterations, CG
+    iterations, converged (1/0), final residual [m/s].
     """
     tol, rtol, max_newton, max_cg = settings
     h, n_rot = nodes[0], nodes[1]
-    n_nodes = nodes[6].shape[0]
+    n_nodes = nodes[6].shape[1]
     n = u.shape[0]
     n_contacts = contacts[0].shape[0]
     n_bodies = bodies[0].shape[0]
     grad, grad_t = np.zeros(n), np.zeros(n)
     contact_s, contact_f = work[8], work[9]
     cs_t, cf_t = np.zeros((n_contacts, 6)), np.zeros((n_contacts, 3))
-    work_t = work[:8] + (cs_t, cf_t)
-    scratch = np.zeros((n_nodes, 6))
-    node_inv, rot_inv = np.zeros((n_nodes, 6)), np.zeros((n_rot, 6))
+    work_t = work[:8] + (cs_t, cf_t) + work[10:]
+    scratch = np.zeros((6, n_nodes))
+    node_inv, coupled_inv = np.zeros((6, n_nodes)), np.zeros((15, n_rot))
     body_inv = np.zeros((n_bodies, 6, 6))
     d, r, z, q, hp, ut = (
         np.zeros(n),
@@ -683,6 +925,7 @@ def solve_step(
         np.zeros(n),
         np.zeros(n),
     )
+    inverses = (node_inv, body_inv, coupled_inv)
 
     energy = evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
     newton = cg_total = 0
@@ -690,11 +933,11 @@ def solve_step(
     while True:
         # The residual as a velocity error: the block-Jacobi correction z = P^-1 (-grad) [m/s]
         # (grad / m would overstate it by the contact stiffness at a touching node).
-        preconditioner(h, n_rot, bodies, contacts, work, scratch, node_inv, rot_inv, body_inv)
+        preconditioner(h, n_rot, bodies, contacts, work, free, scratch, *inverses)
         for j in range(n):
             d[j] = 0.0
             r[j] = -grad[j] if free[j] else 0.0
-        res = precondition(r, z, n_nodes, n_rot, node_inv, rot_inv, body_inv, free)
+        res = precondition(r, z, n_nodes, n_rot, *inverses)
         limit = max(tol, rtol * change(u, u0, free))
         if res <= limit or newton >= max_newton:
             break
@@ -702,29 +945,26 @@ def solve_step(
             # Slow: a link crossed a kink of its law (a range's end, a limit) since its block
             # was made. Newton's own blocks at this iterate restore the fast convergence.
             energy = evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
-            preconditioner(h, n_rot, bodies, contacts, work, scratch, node_inv, rot_inv, body_inv)
+            preconditioner(h, n_rot, bodies, contacts, work, free, scratch, *inverses)
             for j in range(n):
                 r[j] = -grad[j] if free[j] else 0.0
-            res = precondition(r, z, n_nodes, n_rot, node_inv, rot_inv, body_inv, free)
+            res = precondition(r, z, n_nodes, n_rot, *inverses)
         res_before = res
         newton += 1
-        # PCG on H d = -grad, to a hundredth of the residual (or a tenth of the limit).
+        # PCG on H d = -grad, to a ten-thousandth of the residual (or 0.3 of the limit).
         q[:] = z
         rz = dot(r, z)
         target = max(1e-4 * res, 0.3 * limit)
         for _ in range(max_cg):
             cg_total += 1
-            hess_mul(q, hp, nodes, springs, joints, bodies, contacts, work, free)
+            hess_mul(q, hp, nodes, springs, joints, bodies, contacts, work)
             qhq = dot(q, hp)
             if qhq <= 0.0:
                 break
             alpha = rz / qhq
-            for j in range(n):
-                d[j] += alpha * q[j]
-                r[j] -= alpha * hp[j]
-            if precondition(r, z, n_nodes, n_rot, node_inv, rot_inv, body_inv, free) <= target:
+            worst, rz_new = cg_update(alpha, q, hp, d, r, z, n_nodes, n_rot, *inverses)
+            if worst <= target:
                 break
-            rz_new = dot(r, z)
             beta = rz_new / rz
             rz = rz_new
             for j in range(n):
