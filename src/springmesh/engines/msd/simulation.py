@@ -171,6 +171,7 @@ class MsdSimulation:
         k, c = (np.ascontiguousarray(v[keep]) for v in mat.link_coefficients(top))
         m = len(la)
         none_i, none3 = np.zeros(0, np.int64), np.zeros((0, 3))
+        no_runs = np.zeros((0, 4), np.uint64)
         self._rotating = mat.joint == "configurable" and not mat.freeze_rotation
         n_rot = n if self._rotating else 0
         self._n_rot = n_rot
@@ -185,9 +186,8 @@ class MsdSimulation:
             d0 = top.positions[la] - top.positions[lb]  # child a's start centre from parent b
             self._joints = (
                 la, lb, d0, k, c, np.full(m, ks), np.full(m, cs), np.full(m, float(limit)),
-                mat.limit_factor * k, mat.limit_factor * c, np.zeros((m, 3)),
+                mat.limit_factor * k, mat.limit_factor * c, np.zeros((m, 3)), runs,
             )  # fmt: skip
-            no_runs = np.zeros((0, 4), np.uint64)
             self._springs = (none_i, none_i, np.zeros((3, 0)), *(np.zeros(0),) * 4, no_runs)
         else:
             if mat.spring_model == "axial":
@@ -200,7 +200,7 @@ class MsdSimulation:
                 lo, hi = np.full(m, lo_hi[0]), np.full(m, lo_hi[1])
             self._springs = (la, lb, np.ascontiguousarray(offset.T), lo, hi, k, c, runs)
             z = np.zeros(0)
-            self._joints = (none_i, none_i, none3, z, z, z, z, z, z, z, none3)
+            self._joints = (none_i, none_i, none3, z, z, z, z, z, z, z, none3, no_runs)
         self._n_springs, self._n_joints = len(self._springs[0]), len(self._joints[0])
         # Strain-dependent links and tearing: the base coefficients of the links built, and
         # which of the topology's links have broken.
@@ -234,7 +234,7 @@ class MsdSimulation:
             np.zeros((3, ns)), np.zeros(ns), np.zeros((6, ns)), np.zeros((nj, 3)),
             np.zeros((nj, 6)), np.zeros(nj), np.zeros((6, n)), np.zeros((n_rot, 6)),
         )  # fmt: skip
-        self._link_w = np.zeros((3, ns))
+        self._link_w = tuple(np.zeros((3, max(ns, nj))) for _ in range(3))  # scratch
         self._diag_x = np.zeros((n_rot, 3, 3))
 
     # -- building ----------------------------------------------------------------------------

@@ -471,17 +471,17 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     at this u. Tuples (see MsdSimulation._step_once):
       nodes    = (h, n_rot, m, drag, inertia, angular_drag, x0 (3, n), force (3, n), R)
       springs  = (a, b, offset (3, m), lo, hi, k, c, runs)
-      joints   = (a, b, d0, k, c, ks, cs, limit, kl, cl, theta0)
+      joints   = (a, b, d0, k, c, ks, cs, limit, kl, cl, theta0, runs)
       bodies   = (mass (K, 6, 6), force (K, 6))
       contacts = (node, body_a, arm_a, body_b, arm_b, normal, gap, kappa, mu, slip0, lambda,
                   tri, bary): node TRIANGLE puts side A on triangle tri at weights bary
       work     = (damp_n (3, m), damp_c, spring_h (6, m), rho, joint_h, joint_ht,
-                  diag (6, n), diag_r, contact_s, contact_f, link_w (3, m),
+                  diag (6, n), diag_r, contact_s, contact_f, link_w (three (3, m) scratch),
                   diag_x (n_rot, 3, 3): a rotating node's translation-rotation block)
     """
     h, n_rot, m, drag, inertia, angular_drag, x0, force, R = nodes
     damp_n, damp_c, spring_h, rho, joint_h, joint_ht, diag, diag_r = work[:8]
-    contact_s, contact_f, link_w, diag_x = work[8], work[9], work[10], work[11]
+    contact_s, contact_f, link_w, diag_x = work[8], work[9], work[10][0], work[11]
     n = x0.shape[1]
     rot_off = 3 * n
     body_off = 3 * n + 3 * n_rot
@@ -536,7 +536,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     # Configurable Joints (child a, parent b): the anchor error e = R_b^T (x_a - x_b) - d0 in
     # the parent's frame, linear drive + soft limit (links.drive_1, soft_limit_1) and their
     # dampers; the angular drive on the relative rotation vector.
-    ja, jb, d0, jk, jc, ks, cs, limit, kl, cl, theta0 = joints
+    ja, jb, d0, jk, jc, ks, cs, limit, kl, cl, theta0 = joints[:11]
     Ur, Gr = rotations_view(u, n, n_rot), rotations_view(grad, n, n_rot)
     for li in range(ja.shape[0]):
         a, b = ja[li], jb[li]
@@ -673,7 +673,8 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work):
     is whatever it is: the preconditioner's zero there keeps it out of every solve)."""
     h, n_rot, m, drag, inertia, angular_drag, x0 = nodes[:7]
     rho, joint_h, joint_ht = work[3], work[4], work[5]
-    contact_s, link_w, spring_h = work[8], work[10], work[2]
+    contact_s, spring_h = work[8], work[2]
+    link_w, link_t, link_g = work[10]
     n = x0.shape[1]
     rot_off = 3 * n
     body_off = 3 * n + 3 * n_rot
@@ -705,32 +706,36 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work):
             W[1, li] = S[1, li] * px + S[3, li] * py + S[4, li] * pz
             W[2, li] = S[2, li] * px + S[4, li] * py + S[5, li] * pz
         _scatter_run(Q, W, l0, L, a0, b0, 3)
-    ja, jb = joints[0], joints[1]
+    # Configurable Joints, run by run: the anchor error's rate v = p_a - p_b + rho x w_b,
+    # t = S v on a (and -t on b, and rho x t on b's rotation), the angular drive on w_a - w_b.
     Pr, Or = rotations_view(p, n, n_rot), rotations_view(out, n, n_rot)
-    for li in range(ja.shape[0]):
-        a, b = ja[li], jb[li]
-        vx, vy, vz = P[0, a] - P[0, b], P[1, a] - P[1, b], P[2, a] - P[2, b]
+    jruns = joints[11]
+    for r in range(jruns.shape[0]):
+        l0, L, a0, b0 = jruns[r, 0], jruns[r, 1], jruns[r, 2], jruns[r, 3]
+        for i in range(L):
+            li, a, b = l0 + i, a0 + i, b0 + i
+            vx, vy, vz = P[0, a] - P[0, b], P[1, a] - P[1, b], P[2, a] - P[2, b]
+            if n_rot > 0:
+                px, py, pz = rho[li, 0], rho[li, 1], rho[li, 2]
+                vx += py * Pr[2, b] - pz * Pr[1, b]
+                vy += pz * Pr[0, b] - px * Pr[2, b]
+                vz += px * Pr[1, b] - py * Pr[0, b]
+            t = _sym_mul(joint_h, li, vx, vy, vz)
+            W[0, li], W[1, li], W[2, li] = -t[0], -t[1], -t[2]
+            if n_rot > 0:
+                link_t[0, li] = t[1] * pz - t[2] * py
+                link_t[1, li] = t[2] * px - t[0] * pz
+                link_t[2, li] = t[0] * py - t[1] * px
+                st = joint_ht[li]
+                link_g[0, li] = st * (Pr[0, b] - Pr[0, a])
+                link_g[1, li] = st * (Pr[1, b] - Pr[1, a])
+                link_g[2, li] = st * (Pr[2, b] - Pr[2, a])
+        _scatter_run(Q, W, l0, L, a0, b0, 3)  # +t on a, -t on b
         if n_rot > 0:
-            px, py, pz = rho[li, 0], rho[li, 1], rho[li, 2]
-            vx += py * Pr[2, b] - pz * Pr[1, b]
-            vy += pz * Pr[0, b] - px * Pr[2, b]
-            vz += px * Pr[1, b] - py * Pr[0, b]
-        t = _sym_mul(joint_h, li, vx, vy, vz)
-        Q[0, a] += t[0]
-        Q[1, a] += t[1]
-        Q[2, a] += t[2]
-        Q[0, b] -= t[0]
-        Q[1, b] -= t[1]
-        Q[2, b] -= t[2]
-        if n_rot > 0:
-            Or[0, b] += t[1] * pz - t[2] * py
-            Or[1, b] += t[2] * px - t[0] * pz
-            Or[2, b] += t[0] * py - t[1] * px
-            st = joint_ht[li]
             for d in range(3):
-                g = st * (Pr[d, a] - Pr[d, b])
-                Or[d, a] += g
-                Or[d, b] -= g
+                for i in range(L):
+                    Or[d, b0 + i] += link_t[d, l0 + i]
+            _scatter_run(Or, link_g, l0, L, a0, b0, 3)  # +g on a, -g on b
     hh = h * h
     c_node, c_body_a, c_arm_a, c_body_b, c_arm_b = contacts[:5]
     tri, bary = contacts[11], contacts[12]
