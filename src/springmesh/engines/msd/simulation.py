@@ -234,7 +234,9 @@ class MsdSimulation:
             np.zeros((3, ns)), np.zeros(ns), np.zeros((6, ns)), np.zeros((nj, 3)),
             np.zeros((nj, 6)), np.zeros(nj), np.zeros((6, n)), np.zeros((n_rot, 6)),
         )  # fmt: skip
-        self._link_w = tuple(np.zeros((3, max(ns, nj))) for _ in range(3))  # scratch
+        # scratch of the link passes: a force per link, and per joint two more where nodes turn
+        nt = nj if n_rot else 0
+        self._link_w = (np.zeros((3, max(ns, nj))), np.zeros((3, nt)), np.zeros((3, nt)))
         self._diag_x = np.zeros((n_rot, 3, 3))
 
     # -- building ----------------------------------------------------------------------------
