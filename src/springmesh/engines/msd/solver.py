@@ -1,9 +1,9 @@
 """The msd engine's compiled solver: one backward-Euler step as energy minimisation.
 
-Unknowns are the velocities u of the step, in one flat vector: 3 per node (translation),
-then 3 per node for the nodes' rotation (only for Configurable Joints with free rotation),
-then 6 per rigid body (linear, angular; world frame). The step minimises the incremental
-potential
+Unknowns are the velocities u of the step, in one flat vector: the nodes' translations
+component-major ([vx (n), vy (n), vz (n)]), then the nodes' rotations the same way (only for
+Configurable Joints with free rotation), then 6 per rigid body (linear, angular; world
+frame). The step minimises the incremental potential
 
     Phi(u) = 1/2 (u - u0)^T M (u - u0) + 1/2 u^T D u - h f . u   inertia, drag, forces
            + sum_links U_l(x0 + h u) + h 1/2 (J_l u)^T C_l (J_l u)  links (springmesh.links)
@@ -15,7 +15,8 @@ search, so Phi never rises: the step is stable for any stiffness, damping and dt
 Hessian blocks are evaluated once per step, at the first guess (the chord method: the
 springs barely turn within a step, and each iteration then costs one gradient pass); the
 contacts' blocks follow every iterate. A step ends when every unknown's residual, as a
-velocity (|grad_j| / m_j), is below the tolerance: at rest that is the static equilibrium.
+velocity (its block-Jacobi correction P^-1 grad), is below the tolerance: at rest that is the
+static equilibrium.
 
 Rotations inside a step are linearised about the start of the step (R' = exp(h w) R, to
 first order in the Jacobians); the orientations themselves are integrated exactly
