@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 import springmesh as sm
 from springmesh import engines, links, oracle
 from springmesh.engines.msd import solver as sv
+from springmesh.engines.msd.simulation import link_runs
 from springmesh.errors import UnsupportedSceneError
 from springmesh.experiment import run_scene
 from springmesh.rest import RestCriterion, run_until_rest
@@ -131,6 +132,28 @@ def test_surface_opens_where_the_mesh_tears():
     torn.step(300)
     assert torn.broken_links().any()
     assert torn.state().object_poses[0, 2] < -2.0  # through the hole it tore
+
+
+@pytest.mark.parametrize(
+    "top",
+    [
+        sm.grid((7, 5), size=(3.5, 2.5)),
+        sm.beehive((6, 7)),
+        sm.multilayer((4, 4), layers=3),
+    ],
+    ids=["grid", "beehive", "multilayer"],
+)
+def test_link_runs_cover_every_link_once_with_consecutive_ends(top):
+    rng = np.random.default_rng(2)
+    built = np.sort(rng.choice(top.n_links, size=top.n_links * 3 // 4, replace=False))
+    order, runs = link_runs(top.links, built)
+    assert sorted(order.tolist()) == built.tolist()  # a permutation of the links built
+    assert runs.dtype == np.uint64 and int(runs[:, 1].sum()) == len(built)
+    a, b = top.links[order, 0], top.links[order, 1]
+    for l0, count, a0, b0 in runs.astype(np.int64):
+        np.testing.assert_array_equal(a[l0 : l0 + count], a0 + np.arange(count))
+        np.testing.assert_array_equal(b[l0 : l0 + count], b0 + np.arange(count))
+    assert np.array_equal(np.cumsum(runs[:, 1])[:-1].astype(np.int64), runs[1:, 0].astype(np.int64))
 
 
 def test_orientation_kernels_agree_with_scipy():
