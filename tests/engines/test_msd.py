@@ -81,6 +81,44 @@ def check_derivatives(args) -> None:
     assert p @ hp > 0
 
 
+@pytest.mark.parametrize(
+    "material",
+    [dict(joint="spring", spring_model="unity"), dict(joint="configurable")],
+    ids=["spring", "configurable"],
+)
+def test_preconditioner_blocks_are_the_hessians_diagonal_blocks(material):
+    """P^-1 applied to a node's unknowns inverts H's block of that node: 3x3, or 6x6 (its
+    translation and rotation together) where nodes rotate, contacts included."""
+    top = sm.grid((6, 6), size=(3, 3))
+    mat = sm.Material(node_gravity=True, **material)
+    sim = engines.build(Scene(top, mat, (Box(edge=1.2, mass=2.0),)), "msd")
+    sim.step(60)  # the box lies on the mesh
+    u, u0, free, _, nodes, springs, joints, bodies, contacts, work, _, _ = captured_step(sim)
+    grad = np.zeros(len(u))
+    sv.evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
+    n, n_rot = top.n_nodes, nodes[1]
+    node_inv, body_inv = np.zeros((6, n)), np.zeros((len(bodies[0]), 6, 6))
+    coupled = np.zeros((15, n_rot))
+    sv.preconditioner(
+        nodes[0], n_rot, bodies, contacts, work, free, np.zeros((6, n)), node_inv, body_inv,
+        coupled,
+    )  # fmt: skip
+    pressed = np.abs(work[8]).sum(axis=1) > 0  # contacts that push (their blocks)
+    touching = contacts[0][(contacts[0] >= 0) & pressed]
+    assert len(touching) and n_rot == (n if mat.joint == "configurable" else 0)
+    loose = np.flatnonzero(~sim.scene.fixed)[0]  # free, and away from the box
+    for i in (int(touching[0]), int(touching[-1]), int(loose)):
+        dofs = [d * n + i for d in range(6 if n_rot else 3)]
+        block, inverse = np.zeros((len(dofs),) * 2), np.zeros((len(dofs),) * 2)
+        for c, j in enumerate(dofs):
+            e, out, z = np.zeros(len(u)), np.zeros(len(u)), np.zeros(len(u))
+            e[j] = 1.0
+            sv.hess_mul(e, out, nodes, springs, joints, bodies, contacts, work)
+            sv.precondition(e, z, n, n_rot, node_inv, body_inv, coupled)
+            block[:, c], inverse[:, c] = out[dofs], z[dofs]
+        np.testing.assert_allclose(inverse @ block, np.eye(len(dofs)), atol=1e-9)
+
+
 def between_nodes_scene(obj, **material) -> Scene:
     """A coarse axial net (1 m spacing) with small node spheres (0.1 m) and ``obj`` dropped
     over the middle of a cell: it fits between the nodes."""

@@ -94,8 +94,9 @@ def _add_cross_sym(D, i, S, li, rx, ry, rz, scale):
 
 @njit(inline="always")
 def _add_cross(X, i, S, li, rx, ry, rz, scale):
-    """X[i] -= scale S [r]x: the block that couples a point's translation (rows) with its
-    body's rotation (columns), for a point moving with v + w x r... or an anchor r."""
+    """X[i] -= scale S [r]x: the block that couples node i's translation (rows) with its
+    rotation (columns) through a point at arm r that moves with v + w x r (a contact on the
+    node's sphere, or a joint's anchor on its parent), S the point's block."""
     s00, s01, s02, s11, s12, s22 = S[li, 0], S[li, 1], S[li, 2], S[li, 3], S[li, 4], S[li, 5]
     c = ((0.0, rz, -ry), (-rz, 0.0, rx), (ry, -rx, 0.0))  # columns of [r]x
     for j in range(3):
@@ -180,8 +181,9 @@ def turn_back(R, i, x, y, z):
 # Node translations are stored component-major, [vx (n), vy (n), vz (n)], then the node
 # rotations the same way, then 6 per body (v, w). The links are sorted into runs whose child
 # and parent nodes are both consecutive (a grid's rows, by direction), so that a run's loop
-# reads and writes contiguous memory and compiles to vector instructions: the link passes
-# run 2-4x faster than a per-link gather and scatter (docs/msd.md, "Speed").
+# reads and writes contiguous memory and compiles to vector instructions: a Hessian product's
+# springs 1.5-2x faster than a per-link gather and scatter (docs/msd.md, "How the kernels
+# are laid out").
 @njit(inline="always")
 def nodes_view(v, n):
     """The (3, n) node-translation part of a flat vector."""
