@@ -298,10 +298,15 @@ def _add_triangle_contact(g, n, body_off, ci, tri, bary, c_body_b, c_arm_b, fx, 
 
 
 @njit(inline="always")
-def _contact_law(kap, mu, lam, nx, ny, nz, sx, sy, sz, dx, dy, dz, dn, gap):
-    """A contact's energy, force on side A (3) and Hessian block in the relative displacement
-    (6): the normal penalty 1/2 kappa min(g, 0)^2 and the friction's capped tangential spring
-    (slip s0 + the step's tangential motion; Coulomb's cap mu lambda)."""
+def _contact_law(ci, c_kappa, c_mu, c_lambda, c_normal, c_slip0, motion):
+    """Contact ci's energy, force on side A (3) and Hessian block in the relative
+    displacement (6), for its ``motion`` over the step (contact_motion): the normal penalty
+    1/2 kappa min(g, 0)^2 and the friction's capped tangential spring (slip s0 + the step's
+    tangential motion; Coulomb's cap mu lambda)."""
+    dx, dy, dz, dn, gap = motion
+    kap, mu, lam = c_kappa[ci], c_mu[ci], c_lambda[ci]
+    nx, ny, nz = c_normal[ci, 0], c_normal[ci, 1], c_normal[ci, 2]
+    sx, sy, sz = c_slip0[ci, 0], c_slip0[ci, 1], c_slip0[ci, 2]
     energy = 0.0
     fx = fy = fz = 0.0
     s0 = s1 = s2 = s3 = s4 = s5 = 0.0
@@ -465,6 +470,17 @@ def _add_run(G, W, l0, L, a0, b0, rows):
             G[d, b0 + i] += W[d, l0 + i]
 
 
+@njit(inline="always")
+def _add_pair(G, a, b, gx, gy, gz):
+    """G[:, a] += g, G[:, b] -= g: a link's force on its two ends."""
+    G[0, a] += gx
+    G[1, a] += gy
+    G[2, a] += gz
+    G[0, b] -= gx
+    G[1, b] -= gy
+    G[2, b] -= gz
+
+
 # -- the incremental potential ------------------------------------------------------------
 @njit
 def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first):
@@ -577,12 +593,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
             gx, gy, gz = turn(R, b, h * fx, h * fy, h * fz)
         else:
             gx, gy, gz = h * fx, h * fy, h * fz
-        G[0, a] += gx
-        G[1, a] += gy
-        G[2, a] += gz
-        G[0, b] -= gx
-        G[1, b] -= gy
-        G[2, b] -= gz
+        _add_pair(G, a, b, gx, gy, gz)
         if first:
             # h^2 (k + k_l active) + h (c + c_l active) per parent axis, turned to the world
             base = hh * jk[li] + h * jc[li]
@@ -620,12 +631,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
             g0 = h * (ad[1] + cs[li] * tx)
             g1 = h * (ad[2] + cs[li] * ty)
             g2 = h * (ad[3] + cs[li] * tz)
-            Gr[0, a] += g0
-            Gr[1, a] += g1
-            Gr[2, a] += g2
-            Gr[0, b] -= g0
-            Gr[1, b] -= g1
-            Gr[2, b] -= g2
+            _add_pair(Gr, a, b, g0, g1, g2)
             if first:
                 st = hh * ks[li] + h * cs[li]
                 joint_ht[li] = st
@@ -640,14 +646,11 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     c_slip0, c_lambda, tri, bary = contacts[9:]
     split = triangle_start(c_node)
     for ci in range(split):
-        dx, dy, dz, dn, gap = contact_motion(
+        motion = contact_motion(
             u, n, h, body_off, rot_c, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b,
             c_normal, c_gap,
         )  # fmt: skip
-        law = _contact_law(
-            c_kappa[ci], c_mu[ci], c_lambda[ci], c_normal[ci, 0], c_normal[ci, 1],
-            c_normal[ci, 2], c_slip0[ci, 0], c_slip0[ci, 1], c_slip0[ci, 2], dx, dy, dz, dn, gap,
-        )  # fmt: skip
+        law = _contact_law(ci, c_kappa, c_mu, c_lambda, c_normal, c_slip0, motion)
         energy += law[0]
         _store_contact(contact_s, contact_f, ci, law)
         _add_point_contact(
@@ -655,13 +658,10 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
             law[1], law[2], law[3], h,
         )  # fmt: skip
     for ci in range(split, c_node.shape[0]):
-        dx, dy, dz, dn, gap = triangle_motion(
+        motion = triangle_motion(
             u, n, h, body_off, ci, tri, bary, c_body_b, c_arm_b, c_normal, c_gap
         )
-        law = _contact_law(
-            c_kappa[ci], c_mu[ci], c_lambda[ci], c_normal[ci, 0], c_normal[ci, 1],
-            c_normal[ci, 2], c_slip0[ci, 0], c_slip0[ci, 1], c_slip0[ci, 2], dx, dy, dz, dn, gap,
-        )  # fmt: skip
+        law = _contact_law(ci, c_kappa, c_mu, c_lambda, c_normal, c_slip0, motion)
         energy += law[0]
         _store_contact(contact_s, contact_f, ci, law)
         _add_triangle_contact(
