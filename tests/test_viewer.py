@@ -323,22 +323,26 @@ def test_browser_loads_panel_changes_a_parameter_rebuilds_and_screenshots(tmp_pa
                 assert xy is not None, f"no {tag} {text!r} in the panel"
                 page.mouse.click(*xy)
 
-            def set_number(label: str, value: str) -> None:
-                click("label", label)
-                page.keyboard.press("Control+A")
-                page.keyboard.type(value)
-                page.keyboard.press("Tab")
+            def set_k(value: float) -> bool:
+                """Type k into the panel; True once the server has it. A loaded machine can
+                drop the first keystrokes (the field not yet focused): then type again."""
+                for _ in range(3):
+                    click("label", "k [N/m]")
+                    page.keyboard.press("Control+A")
+                    page.keyboard.type(f"{value:g}")
+                    page.keyboard.press("Tab")
+                    if _wait(lambda: app.panel.k.value == value, timeout=10.0):
+                        return True
+                return False
 
             sim = app.sim
-            set_number("k [N/m]", "-3")
-            assert _wait(lambda: app.panel.k.value == -3.0)
+            assert set_k(-3.0)
             click("button", "Rebuild")
             assert _wait(lambda: any("refused" in m for m in app.messages))
             page.wait_for_function("document.body.innerText.includes('rebuild refused')")
             assert app.sim is sim  # the loop lives on with the old simulation
 
-            set_number("k [N/m]", "25")
-            assert _wait(lambda: app.panel.k.value == 25.0)
+            assert set_k(25.0)
             click("button", "Rebuild")
             assert _wait(lambda: app.sim is not sim and app.sim.scene.material.k == 25.0)
             assert _wait(lambda: app.sim.time > 0.2)  # running live
