@@ -38,6 +38,7 @@ import math
 
 import numpy as np
 from numba import njit as _njit
+from numba.core import compiler as _compiler
 
 from springmesh.links import axial_damper_1, drive_1, range_spring_1, soft_limit_1
 
@@ -60,9 +61,24 @@ FLAGS = dict(
 )
 
 
+class _NoAliasCompiler(_compiler.CompilerBase):
+    """numba's nopython pipeline with the kernels' array arguments marked ``noalias``.
+
+    Without it LLVM must prove at run time that a loop's stores miss its loads, gives up
+    beyond a few arrays ("too many memory checks needed"), and leaves the link loops scalar:
+    the first gradient pass of a step took 0.28 ms on the paper's 10,100 links, 0.10 ms with
+    ``noalias`` (vector code). The contract it asks for: no kernel is called with two
+    arguments that share memory where one of them is written.
+    """
+
+    def define_pipelines(self):
+        self.state.flags.noalias = True
+        return [_compiler.DefaultPassBuilder.define_nopython_pipeline(self.state)]
+
+
 def njit(*args, **kwargs):
-    """numba's njit with the engine's flags."""
-    return _njit(*args, **{**FLAGS, **kwargs})
+    """numba's njit with the engine's flags (and ``noalias`` arrays: _NoAliasCompiler)."""
+    return _njit(*args, **{**FLAGS, "pipeline_class": _NoAliasCompiler, **kwargs})
 
 
 # -- 3x3 symmetric blocks, stored as (xx, xy, xz, yy, yz, zz) ---------------------------------
