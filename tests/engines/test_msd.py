@@ -209,10 +209,10 @@ def test_orientation_kernels_agree_with_scipy():
     sv.rotate_vectors(0.1 * w, v, turned)
     np.testing.assert_allclose(turned, Rotation.from_rotvec(0.1 * w).apply(v), atol=1e-12)
     la, lb = np.arange(10, dtype=np.int64), np.arange(10, 20, dtype=np.int64)
-    theta = np.empty((10, 3))
+    theta = np.empty((3, 10))  # component-major, as the joints' arrays
     sv.relative_rotations(q, la, lb, R, theta)
     rel = (rot[lb].inv() * rot[la]).as_rotvec()  # in the parent's frame
-    np.testing.assert_allclose(theta, rot[lb].apply(rel), atol=1e-9)
+    np.testing.assert_allclose(theta.T, rot[lb].apply(rel), atol=1e-9)
 
 
 def test_spring_period_is_two_pi_root_m_over_k():

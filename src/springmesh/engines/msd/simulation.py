@@ -113,7 +113,7 @@ def _object_body(o: RigidObject) -> tuple:
     return ct.SPHERE, np.zeros(3), o.radius, o.mass, np.full(3, 0.4 * o.mass * o.radius**2)
 
 
-_NO_ROTATIONS = np.zeros((0, 3, 3))
+_NO_ROTATIONS = np.zeros((3, 3, 0))
 
 
 def link_runs(links: np.ndarray, built: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -170,7 +170,7 @@ class MsdSimulation:
         lb = np.ascontiguousarray(top.links[keep, 1], dtype=np.int64)
         k, c = (np.ascontiguousarray(v[keep]) for v in mat.link_coefficients(top))
         m = len(la)
-        none_i, none3 = np.zeros(0, np.int64), np.zeros((0, 3))
+        none_i, none3 = np.zeros(0, np.int64), np.zeros((3, 0))
         no_runs = np.zeros((0, 4), np.uint64)
         self._rotating = mat.joint == "configurable" and not mat.freeze_rotation
         n_rot = n if self._rotating else 0
@@ -183,10 +183,10 @@ class MsdSimulation:
         if mat.joint == "configurable":
             ks, cs = mat.angular_coefficients(top)
             limit = top.spacing if mat.linear_limit is None else mat.linear_limit
-            d0 = top.positions[la] - top.positions[lb]  # child a's start centre from parent b
+            d0 = np.ascontiguousarray((top.positions[la] - top.positions[lb]).T)  # a from b
             self._joints = (
                 la, lb, d0, k, c, np.full(m, ks), np.full(m, cs), np.full(m, float(limit)),
-                mat.limit_factor * k, mat.limit_factor * c, np.zeros((m, 3)), runs,
+                mat.limit_factor * k, mat.limit_factor * c, np.zeros((3, m)), runs,
             )  # fmt: skip
             self._springs = (none_i, none_i, np.zeros((3, 0)), *(np.zeros(0),) * 4, no_runs)
         else:
@@ -231,8 +231,8 @@ class MsdSimulation:
         # Per-step work arrays (their sizes change only with the contacts).
         ns, nj = self._n_springs, self._n_joints
         self._work_links = (
-            np.zeros((3, ns)), np.zeros(ns), np.zeros((6, ns)), np.zeros((nj, 3)),
-            np.zeros((nj, 6)), np.zeros(nj), np.zeros((6, n)), np.zeros((n_rot, 6)),
+            np.zeros((3, ns)), np.zeros(ns), np.zeros((6, ns)), np.zeros((3, nj)),
+            np.zeros((6, nj)), np.zeros(nj), np.zeros((6, n)), np.zeros((n_rot, 6)),
         )  # fmt: skip
         # scratch of the link passes: a force per link, and per joint two more where nodes turn
         nt = nj if n_rot else 0
@@ -302,6 +302,7 @@ class MsdSimulation:
             Rn = np.empty((n_rot, 3, 3))
             sv.quat_matrices(self._q, Rn)
             sv.relative_rotations(self._q, self._joints[0], self._joints[1], Rn, self._joints[10])
+            Rn = np.ascontiguousarray(Rn.transpose(1, 2, 0))  # component-major, as the kernels
         else:
             Rn = _NO_ROTATIONS
         nodes = (
@@ -331,8 +332,11 @@ class MsdSimulation:
         work = (
             *self._work_links, np.zeros((len(ci), 6)), contact_f, self._link_w, self._diag_x
         )  # fmt: skip
-        settings = (float(opts.tolerance), float(opts.rtol), int(opts.max_newton), int(opts.max_cg))
         stats = self._stats
+        settings = (
+            float(opts.tolerance), float(opts.rtol), int(opts.max_newton), int(opts.max_cg),
+            int(stats[0]),  # the last step's Newton iterations (solve_step's first forcing)
+        )  # fmt: skip
         sv.solve_step(
             u, u0, free, inv_mass, nodes, self._springs, self._joints, (body_mass, body_force),
             contacts, work, settings, stats,

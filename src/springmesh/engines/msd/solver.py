@@ -83,18 +83,31 @@ def njit(*args, **kwargs):
 
 # -- 3x3 symmetric blocks, stored as (xx, xy, xz, yy, yz, zz) ---------------------------------
 @njit(inline="always")
-def _sym_mul(S, i, px, py, pz):
+def _row_sym(S, i):
+    """Block i of S (k, 6), stored by rows (the contacts)."""
+    return S[i, 0], S[i, 1], S[i, 2], S[i, 3], S[i, 4], S[i, 5]
+
+
+@njit(inline="always")
+def _col_sym(S, i):
+    """Block i of S (6, k), stored by columns (the links: component-major, see link_runs)."""
+    return S[0, i], S[1, i], S[2, i], S[3, i], S[4, i], S[5, i]
+
+
+@njit(inline="always")
+def _mul_sym(s, px, py, pz):
+    """s p for a symmetric block s = (xx, xy, xz, yy, yz, zz)."""
     return (
-        S[i, 0] * px + S[i, 1] * py + S[i, 2] * pz,
-        S[i, 1] * px + S[i, 3] * py + S[i, 4] * pz,
-        S[i, 2] * px + S[i, 4] * py + S[i, 5] * pz,
+        s[0] * px + s[1] * py + s[2] * pz,
+        s[1] * px + s[3] * py + s[4] * pz,
+        s[2] * px + s[4] * py + s[5] * pz,
     )
 
 
 @njit(inline="always")
-def _add_cross_sym(D, i, S, li, rx, ry, rz, scale):
-    """D[i] += scale [r]x^T S [r]x (sym rows): the rotational block of an arm r."""
-    s00, s01, s02, s11, s12, s22 = S[li, 0], S[li, 1], S[li, 2], S[li, 3], S[li, 4], S[li, 5]
+def _add_cross_sym(D, i, s, rx, ry, rz, scale):
+    """D[i] += scale [r]x^T s [r]x (sym rows): the rotational block of an arm r."""
+    s00, s01, s02, s11, s12, s22 = s
     # columns of [r]x: r x e_x = (0, rz, -ry), r x e_y = (-rz, 0, rx), r x e_z = (ry, -rx, 0)
     c = ((0.0, rz, -ry), (-rz, 0.0, rx), (ry, -rx, 0.0))
     idx = ((0, 0, 0), (0, 1, 1), (0, 2, 2), (1, 1, 3), (1, 2, 4), (2, 2, 5))
@@ -109,11 +122,11 @@ def _add_cross_sym(D, i, S, li, rx, ry, rz, scale):
 
 
 @njit(inline="always")
-def _add_cross(X, i, S, li, rx, ry, rz, scale):
-    """X[i] -= scale S [r]x: the block that couples node i's translation (rows) with its
+def _add_cross(X, i, s, rx, ry, rz, scale):
+    """X[i] -= scale s [r]x: the block that couples node i's translation (rows) with its
     rotation (columns) through a point at arm r that moves with v + w x r (a contact on the
-    node's sphere, or a joint's anchor on its parent), S the point's block."""
-    s00, s01, s02, s11, s12, s22 = S[li, 0], S[li, 1], S[li, 2], S[li, 3], S[li, 4], S[li, 5]
+    node's sphere, or a joint's anchor on its parent), s the point's block."""
+    s00, s01, s02, s11, s12, s22 = s
     c = ((0.0, rz, -ry), (-rz, 0.0, rx), (ry, -rx, 0.0))  # columns of [r]x
     for j in range(3):
         cx, cy, cz = c[j]
@@ -497,6 +510,121 @@ def _add_pair(G, a, b, gx, gy, gz):
     G[2, b] -= gz
 
 
+# -- Configurable Joints, one run at a time ---------------------------------------------------
+@njit(inline="always")
+def turn_c(R, i, x, y, z):
+    """R_i v for rotations stored component-major, R (3, 3, n): from node i's frame to the world."""
+    return (
+        R[0, 0, i] * x + R[0, 1, i] * y + R[0, 2, i] * z,
+        R[1, 0, i] * x + R[1, 1, i] * y + R[1, 2, i] * z,
+        R[2, 0, i] * x + R[2, 1, i] * y + R[2, 2, i] * z,
+    )
+
+
+@njit(inline="always")
+def turn_back_c(R, i, x, y, z):
+    """R_i^T v for rotations stored component-major: from the world into node i's frame."""
+    return (
+        R[0, 0, i] * x + R[1, 0, i] * y + R[2, 0, i] * z,
+        R[0, 1, i] * x + R[1, 1, i] * y + R[2, 1, i] * z,
+        R[0, 2, i] * x + R[1, 2, i] * y + R[2, 2, i] * z,
+    )
+
+
+@njit(inline="always")
+def _joint_error(U, Ur, x0, R, rho, h, li, a, b, turning):
+    """Joint li's anchor error at the end of the step and its rate, in the parent's frame:
+    e = R_b^T (x_a - x_b - rho + h v), q = R_b^T v, v = v_a - v_b + rho x w_b (R_b, rho = R_b d0
+    at the start of the step)."""
+    px, py, pz = rho[0, li], rho[1, li], rho[2, li]
+    vx, vy, vz = U[0, a] - U[0, b], U[1, a] - U[1, b], U[2, a] - U[2, b]
+    if turning:
+        wx, wy, wz = Ur[0, b], Ur[1, b], Ur[2, b]
+        vx += py * wz - pz * wy
+        vy += pz * wx - px * wz
+        vz += px * wy - py * wx
+    ex = x0[0, a] - x0[0, b] - px + h * vx
+    ey = x0[1, a] - x0[1, b] - py + h * vy
+    ez = x0[2, a] - x0[2, b] - pz + h * vz
+    if turning:
+        lx, ly, lz = turn_back_c(R, b, ex, ey, ez)
+        qx, qy, qz = turn_back_c(R, b, vx, vy, vz)
+        return lx, ly, lz, qx, qy, qz
+    return ex, ey, ez, vx, vy, vz
+
+
+@njit(inline="always")
+def _joint_force(lx, ly, lz, qx, qy, qz, jk, jc, limit, kl, cl, h, li):
+    """The linear drive, the soft limit and their dampers on the local error l and rate q:
+    (energy, force (3) in the parent's frame)."""
+    dr = drive_1(lx, ly, lz, jk[li])  # the linear drive: 1/2 k |e|^2
+    lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
+    # dampers: c on every axis, the limit's c_l on the axes beyond the limit
+    cx, cy, cz = jc[li] + cl[li] * lm[4], jc[li] + cl[li] * lm[5], jc[li] + cl[li] * lm[6]
+    energy = dr[0] + lm[0] + 0.5 * h * (cx * qx * qx + cy * qy * qy + cz * qz * qz)
+    return energy, dr[1] + lm[1] + cx * qx, dr[2] + lm[2] + cy * qy, dr[3] + lm[3] + cz * qz
+
+
+@njit
+def joint_blocks(u, x0, R, n_rot, joints, work, h):
+    """The joints' Hessian blocks at u (a step's first pass): rho = R_b d0, the world block
+    joint_h = R_b diag(s) R_b^T with s = h^2 (k + k_l active) + h (c + c_l active) per parent
+    axis, joint_ht = h^2 k_s + h c_s, and their shares of the nodes' diagonal blocks. (A
+    function of its own, with the rotating and the fixed case as separate loops: inlined into
+    ``evaluate`` with a branch per link it ran 2.5x slower.)"""
+    d0, jk, jc, ks, cs, limit, kl, cl = joints[2:10]
+    jruns = joints[11]
+    rho, joint_h, joint_ht, diag, diag_r, diag_x = (
+        work[3], work[4], work[5], work[6], work[7], work[11]
+    )  # fmt: skip
+    n = x0.shape[1]
+    U, Ur = nodes_view(u, n), rotations_view(u, n, n_rot)
+    hh = h * h
+    for r in range(jruns.shape[0]):
+        l0, L, a0, b0 = jruns[r, 0], jruns[r, 1], jruns[r, 2], jruns[r, 3]
+        if n_rot > 0:
+            for i in range(L):
+                li, b = l0 + i, b0 + i
+                rho[0, li], rho[1, li], rho[2, li] = turn_c(R, b, d0[0, li], d0[1, li], d0[2, li])
+            for i in range(L):
+                li, a, b = l0 + i, a0 + i, b0 + i
+                lx, ly, lz, _, _, _ = _joint_error(U, Ur, x0, R, rho, h, li, a, b, True)
+                lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
+                base, extra = hh * jk[li] + h * jc[li], hh * kl[li] + h * cl[li]
+                s0, s1, s2 = base + extra * lm[4], base + extra * lm[5], base + extra * lm[6]
+                e = 0
+                for p in range(3):
+                    for q in range(p, 3):
+                        joint_h[e, li] = (
+                            R[p, 0, b] * s0 * R[q, 0, b]
+                            + R[p, 1, b] * s1 * R[q, 1, b]
+                            + R[p, 2, b] * s2 * R[q, 2, b]
+                        )
+                        e += 1
+            _add_run(diag, joint_h, l0, L, a0, b0, 6)
+            for i in range(L):
+                li, a, b = l0 + i, a0 + i, b0 + i
+                st = hh * ks[li] + h * cs[li]
+                joint_ht[li] = st
+                px, py, pz = rho[0, li], rho[1, li], rho[2, li]
+                _add_cross_sym(diag_r, b, _col_sym(joint_h, li), px, py, pz, 1.0)
+                _add_cross(diag_x, b, _col_sym(joint_h, li), px, py, pz, 1.0)
+                for e in (0, 3, 5):
+                    diag_r[a, e] += st
+                    diag_r[b, e] += st
+        else:
+            for i in range(L):
+                li, a, b = l0 + i, a0 + i, b0 + i
+                rho[0, li], rho[1, li], rho[2, li] = d0[0, li], d0[1, li], d0[2, li]
+                lx, ly, lz, _, _, _ = _joint_error(U, Ur, x0, R, rho, h, li, a, b, False)
+                lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
+                base, extra = hh * jk[li] + h * jc[li], hh * kl[li] + h * cl[li]
+                joint_h[0, li], joint_h[1, li], joint_h[2, li] = base + extra * lm[4], 0.0, 0.0
+                joint_h[3, li], joint_h[4, li] = base + extra * lm[5], 0.0
+                joint_h[5, li] = base + extra * lm[6]
+            _add_run(diag, joint_h, l0, L, a0, b0, 6)
+
+
 # -- the incremental potential ------------------------------------------------------------
 @njit
 def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first):
@@ -504,7 +632,8 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
 
     ``first``: also the step's link blocks and the nodes' diagonal blocks (into ``work``),
     at this u. Tuples (see MsdSimulation._step_once):
-      nodes    = (h, n_rot, m, drag, inertia, angular_drag, x0 (3, n), force (3, n), R)
+      nodes    = (h, n_rot, m, drag, inertia, angular_drag, x0 (3, n), force (3, n),
+                  R (3, 3, n_rot): the node rotations, component-major)
       springs  = (a, b, offset (3, m), lo, hi, k, c, runs)
       joints   = (a, b, d0, k, c, ks, cs, limit, kl, cl, theta0, runs)
       bodies   = (mass (K, 6, 6), force (K, 6))
@@ -521,7 +650,6 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     rot_off = 3 * n
     body_off = 3 * n + 3 * n_rot
     rot_c = rot_off if n_rot > 0 else -1  # contacts turn the nodes where they rotate
-    hh = h * h
     energy = 0.0
     # Inertia, drag and applied forces of the nodes.
     for d in range(3):
@@ -568,94 +696,51 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
         if first:
             _add_run(diag, spring_h, l0, L, a0, b0, 6)
 
-    # Configurable Joints (child a, parent b): the anchor error e = R_b^T (x_a - x_b) - d0 in
-    # the parent's frame, linear drive + soft limit (links.drive_1, soft_limit_1) and their
-    # dampers; the angular drive on the relative rotation vector.
-    ja, jb, d0, jk, jc, ks, cs, limit, kl, cl, theta0 = joints[:11]
+    # Configurable Joints (child a, parent b), run by run: the anchor error e = R_b^T (x_a - x_b)
+    # - d0 in the parent's frame, linear drive + soft limit (links.drive_1, soft_limit_1) and
+    # their dampers; the angular drive on the relative rotation vector. A run's forces go to
+    # scratch (link_w) and then to both ends, as the springs'.
+    jk, jc, ks, cs, limit, kl, cl, theta0, jruns = joints[3:]
     Ur, Gr = rotations_view(u, n, n_rot), rotations_view(grad, n, n_rot)
-    for li in range(ja.shape[0]):
-        a, b = ja[li], jb[li]
-        if first:  # the parent's anchor offset turned with it: rho = R_b d0 (world)
-            if n_rot > 0:
-                rho[li, 0], rho[li, 1], rho[li, 2] = turn(R, b, d0[li, 0], d0[li, 1], d0[li, 2])
-            else:
-                rho[li, 0], rho[li, 1], rho[li, 2] = d0[li, 0], d0[li, 1], d0[li, 2]
-        px, py, pz = rho[li, 0], rho[li, 1], rho[li, 2]
-        # rate of the world error: v_a - v_b + rho x w_b
-        vx, vy, vz = U[0, a] - U[0, b], U[1, a] - U[1, b], U[2, a] - U[2, b]
+    W, link_t, link_g = work[10]
+    if first and jruns.shape[0] > 0:
+        joint_blocks(u, x0, R, n_rot, joints, work, h)
+    for r in range(jruns.shape[0]):
+        l0, L, a0, b0 = jruns[r, 0], jruns[r, 1], jruns[r, 2], jruns[r, 3]
         if n_rot > 0:
-            wx, wy, wz = Ur[0, b], Ur[1, b], Ur[2, b]
-            vx += py * wz - pz * wy
-            vy += pz * wx - px * wz
-            vz += px * wy - py * wx
-        ex = x0[0, a] - x0[0, b] - px + h * vx
-        ey = x0[1, a] - x0[1, b] - py + h * vy
-        ez = x0[2, a] - x0[2, b] - pz + h * vz
-        # into the parent's frame (R_b at the start of the step): e = R^T e_w
-        if n_rot > 0:
-            lx, ly, lz = turn_back(R, b, ex, ey, ez)
-            qx, qy, qz = turn_back(R, b, vx, vy, vz)
+            for i in range(L):
+                li, a, b = l0 + i, a0 + i, b0 + i
+                lx, ly, lz, qx, qy, qz = _joint_error(U, Ur, x0, R, rho, h, li, a, b, True)
+                en, fx, fy, fz = _joint_force(lx, ly, lz, qx, qy, qz, jk, jc, limit, kl, cl, h, li)
+                gx, gy, gz = turn_c(R, b, h * fx, h * fy, h * fz)  # back to the world: R f
+                px, py, pz = rho[0, li], rho[1, li], rho[2, li]
+                W[0, li], W[1, li], W[2, li] = -gx, -gy, -gz  # +g on a, -g on b
+                # the parent's rotation moves its anchor: d(rho x w)/dw = [rho]x, J^T g = g x rho
+                link_t[0, li] = gy * pz - gz * py
+                link_t[1, li] = gz * px - gx * pz
+                link_t[2, li] = gx * py - gy * px
+                # angular drive on theta = theta0 + h (w_a - w_b) (world), damper c_s on w_a - w_b
+                tx, ty, tz = Ur[0, a] - Ur[0, b], Ur[1, a] - Ur[1, b], Ur[2, a] - Ur[2, b]
+                ad = drive_1(
+                    theta0[0, li] + h * tx, theta0[1, li] + h * ty, theta0[2, li] + h * tz, ks[li]
+                )
+                energy += en + ad[0] + 0.5 * h * cs[li] * (tx * tx + ty * ty + tz * tz)
+                link_g[0, li] = -h * (ad[1] + cs[li] * tx)  # +g' on a, -g' on b
+                link_g[1, li] = -h * (ad[2] + cs[li] * ty)
+                link_g[2, li] = -h * (ad[3] + cs[li] * tz)
+            _scatter_run(G, W, l0, L, a0, b0, 3)
+            for d in range(3):
+                for i in range(L):
+                    Gr[d, b0 + i] += link_t[d, l0 + i]
+            _scatter_run(Gr, link_g, l0, L, a0, b0, 3)
         else:
-            lx, ly, lz, qx, qy, qz = ex, ey, ez, vx, vy, vz
-        dr = drive_1(lx, ly, lz, jk[li])  # the linear drive: 1/2 k |e|^2
-        lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
-        # dampers: c on every axis, the limit's c_l on the axes beyond the limit
-        cx = jc[li] + (cl[li] if lm[4] > 0.0 else 0.0)
-        cy = jc[li] + (cl[li] if lm[5] > 0.0 else 0.0)
-        cz = jc[li] + (cl[li] if lm[6] > 0.0 else 0.0)
-        fx, fy, fz = dr[1] + lm[1] + cx * qx, dr[2] + lm[2] + cy * qy, dr[3] + lm[3] + cz * qz
-        energy += dr[0] + lm[0] + 0.5 * h * (cx * qx * qx + cy * qy * qy + cz * qz * qz)
-        if n_rot > 0:  # back to the world frame: R f
-            gx, gy, gz = turn(R, b, h * fx, h * fy, h * fz)
-        else:
-            gx, gy, gz = h * fx, h * fy, h * fz
-        _add_pair(G, a, b, gx, gy, gz)
-        if first:
-            # h^2 (k + k_l active) + h (c + c_l active) per parent axis, turned to the world
-            base = hh * jk[li] + h * jc[li]
-            extra = hh * kl[li] + h * cl[li]
-            s0 = base + (extra if lm[4] > 0.0 else 0.0)
-            s1 = base + (extra if lm[5] > 0.0 else 0.0)
-            s2 = base + (extra if lm[6] > 0.0 else 0.0)
-            if n_rot > 0:
-                e = 0
-                for p in range(3):
-                    for q in range(p, 3):
-                        joint_h[li, e] = (
-                            R[b, p, 0] * s0 * R[b, q, 0]
-                            + R[b, p, 1] * s1 * R[b, q, 1]
-                            + R[b, p, 2] * s2 * R[b, q, 2]
-                        )
-                        e += 1
-            else:
-                joint_h[li, 0], joint_h[li, 1], joint_h[li, 2] = s0, 0.0, 0.0
-                joint_h[li, 3], joint_h[li, 4], joint_h[li, 5] = s1, 0.0, s2
-            for e in range(6):
-                diag[e, a] += joint_h[li, e]
-                diag[e, b] += joint_h[li, e]
-        if n_rot > 0:
-            # the parent's rotation moves its anchor: d(rho x w)/dw = [rho]x, J^T g = g x rho
-            Gr[0, b] += gy * pz - gz * py
-            Gr[1, b] += gz * px - gx * pz
-            Gr[2, b] += gx * py - gy * px
-            # angular drive on theta = theta0 + h (w_a - w_b) (world), damper c_s on w_a - w_b
-            tx, ty, tz = Ur[0, a] - Ur[0, b], Ur[1, a] - Ur[1, b], Ur[2, a] - Ur[2, b]
-            ad = drive_1(
-                theta0[li, 0] + h * tx, theta0[li, 1] + h * ty, theta0[li, 2] + h * tz, ks[li]
-            )
-            energy += ad[0] + 0.5 * h * cs[li] * (tx * tx + ty * ty + tz * tz)
-            g0 = h * (ad[1] + cs[li] * tx)
-            g1 = h * (ad[2] + cs[li] * ty)
-            g2 = h * (ad[3] + cs[li] * tz)
-            _add_pair(Gr, a, b, g0, g1, g2)
-            if first:
-                st = hh * ks[li] + h * cs[li]
-                joint_ht[li] = st
-                _add_cross_sym(diag_r, b, joint_h, li, px, py, pz, 1.0)
-                _add_cross(diag_x, b, joint_h, li, px, py, pz, 1.0)
-                for e in (0, 3, 5):
-                    diag_r[a, e] += st
-                    diag_r[b, e] += st
+            for i in range(L):
+                li, a, b = l0 + i, a0 + i, b0 + i
+                lx, ly, lz, qx, qy, qz = _joint_error(U, Ur, x0, R, rho, h, li, a, b, False)
+                en, fx, fy, fz = _joint_force(lx, ly, lz, qx, qy, qz, jk, jc, limit, kl, cl, h, li)
+                energy += en
+                W[0, li], W[1, li], W[2, li] = -h * fx, -h * fy, -h * fz
+            _scatter_run(G, W, l0, L, a0, b0, 3)
 
     # Contacts: point contacts, then triangle contacts.
     c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap, c_kappa, c_mu = contacts[:9]
@@ -727,21 +812,20 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work):
         _scatter_run(Q, W, l0, L, a0, b0, 3)
     # Configurable Joints, run by run: the anchor error's rate v = p_a - p_b + rho x w_b,
     # t = S v on a (and -t on b, and rho x t on b's rotation), the angular drive on w_a - w_b.
+    # (Two loops, not a branch on n_rot per link: the branch kept the loop scalar, 2x slower.)
     Pr, Or = rotations_view(p, n, n_rot), rotations_view(out, n, n_rot)
     jruns = joints[11]
     for r in range(jruns.shape[0]):
         l0, L, a0, b0 = jruns[r, 0], jruns[r, 1], jruns[r, 2], jruns[r, 3]
-        for i in range(L):
-            li, a, b = l0 + i, a0 + i, b0 + i
-            vx, vy, vz = P[0, a] - P[0, b], P[1, a] - P[1, b], P[2, a] - P[2, b]
-            if n_rot > 0:
-                px, py, pz = rho[li, 0], rho[li, 1], rho[li, 2]
-                vx += py * Pr[2, b] - pz * Pr[1, b]
-                vy += pz * Pr[0, b] - px * Pr[2, b]
-                vz += px * Pr[1, b] - py * Pr[0, b]
-            t = _sym_mul(joint_h, li, vx, vy, vz)
-            W[0, li], W[1, li], W[2, li] = -t[0], -t[1], -t[2]
-            if n_rot > 0:
+        if n_rot > 0:
+            for i in range(L):
+                li, a, b = l0 + i, a0 + i, b0 + i
+                px, py, pz = rho[0, li], rho[1, li], rho[2, li]
+                vx = P[0, a] - P[0, b] + py * Pr[2, b] - pz * Pr[1, b]
+                vy = P[1, a] - P[1, b] + pz * Pr[0, b] - px * Pr[2, b]
+                vz = P[2, a] - P[2, b] + px * Pr[1, b] - py * Pr[0, b]
+                t = _mul_sym(_col_sym(joint_h, li), vx, vy, vz)
+                W[0, li], W[1, li], W[2, li] = -t[0], -t[1], -t[2]
                 link_t[0, li] = t[1] * pz - t[2] * py
                 link_t[1, li] = t[2] * px - t[0] * pz
                 link_t[2, li] = t[0] * py - t[1] * px
@@ -749,12 +833,19 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work):
                 link_g[0, li] = st * (Pr[0, b] - Pr[0, a])
                 link_g[1, li] = st * (Pr[1, b] - Pr[1, a])
                 link_g[2, li] = st * (Pr[2, b] - Pr[2, a])
-        _scatter_run(Q, W, l0, L, a0, b0, 3)  # +t on a, -t on b
-        if n_rot > 0:
+            _scatter_run(Q, W, l0, L, a0, b0, 3)  # +t on a, -t on b
             for d in range(3):
                 for i in range(L):
                     Or[d, b0 + i] += link_t[d, l0 + i]
             _scatter_run(Or, link_g, l0, L, a0, b0, 3)  # +g on a, -g on b
+        else:
+            for i in range(L):
+                li, a, b = l0 + i, a0 + i, b0 + i
+                t = _mul_sym(
+                    _col_sym(joint_h, li), P[0, a] - P[0, b], P[1, a] - P[1, b], P[2, a] - P[2, b]
+                )
+                W[0, li], W[1, li], W[2, li] = -t[0], -t[1], -t[2]
+            _scatter_run(Q, W, l0, L, a0, b0, 3)
     hh = h * h
     c_node, c_body_a, c_arm_a, c_body_b, c_arm_b = contacts[:5]
     tri, bary = contacts[11], contacts[12]
@@ -762,7 +853,7 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work):
     for ci in range(split):
         ua = point_velocity(p, n, body_off, rot_c, c_node[ci], c_body_a[ci], c_arm_a, ci)
         ub = point_velocity(p, n, body_off, rot_c, WORLD, c_body_b[ci], c_arm_b, ci)
-        t = _sym_mul(contact_s, ci, ua[0] - ub[0], ua[1] - ub[1], ua[2] - ub[2])
+        t = _mul_sym(_row_sym(contact_s, ci), ua[0] - ub[0], ua[1] - ub[1], ua[2] - ub[2])
         _add_point_contact(
             out, n, body_off, rot_c, ci, c_node, c_body_a, c_arm_a, c_body_b, c_arm_b,
             hh * t[0], hh * t[1], hh * t[2], 1.0,
@@ -770,7 +861,7 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work):
     for ci in range(split, c_node.shape[0]):
         ua = triangle_velocity(p, n, tri, bary, ci)
         ub = point_velocity(p, n, body_off, -1, WORLD, c_body_b[ci], c_arm_b, ci)
-        t = _sym_mul(contact_s, ci, ua[0] - ub[0], ua[1] - ub[1], ua[2] - ub[2])
+        t = _mul_sym(_row_sym(contact_s, ci), ua[0] - ub[0], ua[1] - ub[1], ua[2] - ub[2])
         _add_triangle_contact(
             out, n, body_off, ci, tri, bary, c_body_b, c_arm_b, hh * t[0], hh * t[1], hh * t[2],
             1.0,
@@ -836,8 +927,9 @@ def preconditioner(
             i = c_node[ci]
             if i >= 0:
                 a = c_arm_a
-                _add_cross_sym(rot_blocks, i, contact_s, ci, a[ci, 0], a[ci, 1], a[ci, 2], hh)
-                _add_cross(cross, i, contact_s, ci, a[ci, 0], a[ci, 1], a[ci, 2], hh)
+                s = _row_sym(contact_s, ci)
+                _add_cross_sym(rot_blocks, i, s, a[ci, 0], a[ci, 1], a[ci, 2], hh)
+                _add_cross(cross, i, s, a[ci, 0], a[ci, 1], a[ci, 2], hh)
         _coupled_inverse(scratch, rot_blocks, cross, free, node_inv, coupled_inv)
     for b in range(blocks.shape[0]):
         if free[body_off + 6 * b]:
@@ -925,10 +1017,10 @@ def solve_step(
 ):
     """Minimise Phi from the guess ``u`` (fixed entries already set); ``u`` holds the answer.
 
-    settings = (tol [m/s], rtol, max_newton, max_cg); stats[:] = Newton iterations, CG
-    iterations, converged (1/0), final residual [m/s].
+    settings = (tol [m/s], rtol, max_newton, max_cg, the last step's Newton iterations);
+    stats[:] = Newton iterations, CG iterations, converged (1/0), final residual [m/s].
     """
-    tol, rtol, max_newton, max_cg = settings
+    tol, rtol, max_newton, max_cg, last_newton = settings
     h, n_rot = nodes[0], nodes[1]
     n_nodes = nodes[6].shape[1]
     n = u.shape[0]
@@ -954,6 +1046,12 @@ def solve_step(
     energy = evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
     newton = cg_total = 0
     res_before = np.inf
+    # How far each Newton step's CG goes, as a fraction eta of the residual: Eisenstat and
+    # Walker's choice 2 (1996), eta = 0.9 (res / res_before)^2 in [1e-4, 0.1]. Where Newton
+    # converges fast, eta is small and CG solves well; where a contact or a limit switches
+    # between iterates (the last step needed more than two), solving the linear model to
+    # 1e-4 is wasted: CG iterations per step on the paper's CJ mesh 49.3 -> 32.7, SJ 21.2 -> 19.8.
+    eta = 1e-4 if last_newton <= 2 else 1e-2
     while True:
         # The residual as a velocity error: the block-Jacobi correction z = P^-1 (-grad) [m/s]
         # (grad / m would overstate it by the contact stiffness at a touching node).
@@ -973,12 +1071,14 @@ def solve_step(
             for j in range(n):
                 r[j] = -grad[j] if free[j] else 0.0
             res = precondition(r, z, n_nodes, n_rot, *inverses)
+        if newton > 0:
+            eta = min(0.1, max(1e-4, 0.9 * (res / res_before) ** 2))
         res_before = res
         newton += 1
-        # PCG on H d = -grad, to a ten-thousandth of the residual (or 0.3 of the limit).
+        # PCG on H d = -grad, to eta times the residual (or 0.3 of the limit).
         q[:] = z
         rz = dot(r, z)
-        target = max(1e-4 * res, 0.3 * limit)
+        target = max(eta * res, 0.3 * limit)
         for _ in range(max_cg):
             cg_total += 1
             hess_mul(q, hp, nodes, springs, joints, bodies, contacts, work)
@@ -1095,7 +1195,7 @@ def integrate_rotations(q, w, h):
 @njit
 def relative_rotations(q, la, lb, R, out):
     """World-frame rotation vector of each link's child a relative to its parent b:
-    R_b log(q_b^-1 q_a), the angle in [0, pi]."""
+    R_b log(q_b^-1 q_a), the angle in [0, pi], into out (3, links)."""
     for li in range(la.shape[0]):
         a, b = la[li], lb[li]
         aw, ax, ay, az = q[a, 0], q[a, 1], q[a, 2], q[a, 3]
@@ -1109,4 +1209,4 @@ def relative_rotations(q, la, lb, R, out):
         s = math.sqrt(rx * rx + ry * ry + rz * rz)
         f = 2.0 * math.atan2(s, rw) / s if s > 1e-12 else 2.0
         tx, ty, tz = f * rx, f * ry, f * rz
-        out[li, 0], out[li, 1], out[li, 2] = turn(R, b, tx, ty, tz)
+        out[0, li], out[1, li], out[2, li] = turn(R, b, tx, ty, tz)
