@@ -56,7 +56,7 @@ def fig4(joint: str, steps: int, engine: str, options: Mapping[str, Any]) -> dic
     top = grid((10, 10), size=(5, 5))
     mat = Material(joint=joint, k=1000.0, c=100.0, fixed="edge-xmin", node_gravity=True)
     sim = engines.build(Scene(top, mat), engine, options)
-    sps = _timed(sim, 0, steps)
+    sps = _timed(sim, 1, steps)  # after one step: a cold cache compiles the kernels there
     pos = sim.state().node_positions
     tip = np.isclose(top.positions[:, 0], top.positions[:, 0].max())
     sag = float(-(pos[tip, 2] - top.positions[tip, 2]).mean())
@@ -83,7 +83,7 @@ def scale(cells: int, steps: int, engine: str, options: Mapping[str, Any]) -> di
     sim = engines.build(Scene(top, mat), engine, options)
     sim.step(1)
     build_s = time.perf_counter() - t0
-    sps = _timed(sim, 0, steps)
+    sps = _timed(sim, 1, steps)  # after one step: a cold cache compiles the kernels there
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
     return {
         "nodes": top.n_nodes, "links": top.n_links, "build+1 step [s]": build_s,
