@@ -83,7 +83,7 @@ def scale(cells: int, steps: int, engine: str, options: Mapping[str, Any]) -> di
     sim = engines.build(Scene(top, mat), engine, options)
     sim.step(1)
     build_s = time.perf_counter() - t0
-    sps = _timed(sim, 1, steps)  # after one step: a cold cache compiles the kernels there
+    sps = _timed(sim, 0, steps)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
     return {
         "nodes": top.n_nodes, "links": top.n_links, "build+1 step [s]": build_s,

@@ -65,10 +65,10 @@ class _NoAliasCompiler(_compiler.CompilerBase):
     """numba's nopython pipeline with the kernels' array arguments marked ``noalias``.
 
     Without it LLVM must prove at run time that a loop's stores miss its loads, gives up
-    beyond a few arrays ("too many memory checks needed"), and leaves the link loops scalar:
-    the first gradient pass of a step took 0.28 ms on the paper's 10,100 links, 0.10 ms with
-    ``noalias`` (vector code). The contract it asks for: no kernel is called with two
-    arguments that share memory where one of them is written.
+    beyond a few arrays ("too many memory checks needed"), and leaves the link loops scalar.
+    On the paper's 10,100 links, the loop of a step's first gradient pass took 0.28 ms alone,
+    0.10 ms with ``noalias`` (vector code); the whole pass 0.36 -> 0.21 ms. The contract it
+    asks for: no kernel is called with two arguments that share memory where one is written.
     """
 
     def define_pipelines(self):
