@@ -499,17 +499,6 @@ def _add_run(G, W, l0, L, a0, b0, rows):
             G[d, b0 + i] += W[d, l0 + i]
 
 
-@njit(inline="always")
-def _add_pair(G, a, b, gx, gy, gz):
-    """G[:, a] += g, G[:, b] -= g: a link's force on its two ends."""
-    G[0, a] += gx
-    G[1, a] += gy
-    G[2, a] += gz
-    G[0, b] -= gx
-    G[1, b] -= gy
-    G[2, b] -= gz
-
-
 # -- Configurable Joints, one run at a time ---------------------------------------------------
 @njit(inline="always")
 def turn_c(R, i, x, y, z):
