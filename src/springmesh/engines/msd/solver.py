@@ -1064,10 +1064,12 @@ def solve_step(
             eta = min(0.1, max(1e-4, 0.9 * (res / res_before) ** 2))
         res_before = res
         newton += 1
-        # PCG on H d = -grad, to eta times the residual (or 0.3 of the limit).
+        # PCG on H d = -grad, to eta times the residual, or 0.6 of the limit: closer to the
+        # limit than that and steps would need a Newton iteration more (0.8: 1.49 against
+        # 1.47 a step on the paper's SJ bed); 0.3 cost 6 % more CG iterations (SJ and CJ).
         q[:] = z
         rz = dot(r, z)
-        target = max(eta * res, 0.3 * limit)
+        target = max(eta * res, 0.6 * limit)
         for _ in range(max_cg):
             cg_total += 1
             hess_mul(q, hp, nodes, springs, joints, bodies, contacts, work)
