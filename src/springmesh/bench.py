@@ -56,7 +56,7 @@ def fig4(joint: str, steps: int, engine: str, options: Mapping[str, Any]) -> dic
     top = grid((10, 10), size=(5, 5))
     mat = Material(joint=joint, k=1000.0, c=100.0, fixed="edge-xmin", node_gravity=True)
     sim = engines.build(Scene(top, mat), engine, options)
-    sps = _timed(sim, 1, steps)  # after one step: a cold cache compiles the kernels there
+    sps = _timed(sim, 1, steps)  # after one step: a process's first loads the kernels
     pos = sim.state().node_positions
     tip = np.isclose(top.positions[:, 0], top.positions[:, 0].max())
     sag = float(-(pos[tip, 2] - top.positions[tip, 2]).mean())
