@@ -633,8 +633,9 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                   diag_x (n_rot, 3, 3): a rotating node's translation-rotation block)
     """
     h, n_rot, m, drag, inertia, angular_drag, x0, force, R = nodes
-    damp_n, damp_c, spring_h, rho, joint_h, joint_ht, diag, diag_r = work[:8]
-    contact_s, contact_f, link_w, diag_x = work[8], work[9], work[10][0], work[11]
+    damp_n, damp_c, spring_h, rho = work[:4]
+    diag, diag_r, contact_s, contact_f, diag_x = work[6], work[7], work[8], work[9], work[11]
+    link_w, link_t, link_g = work[10]
     n = x0.shape[1]
     rot_off = 3 * n
     body_off = 3 * n + 3 * n_rot
@@ -691,7 +692,6 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     # scratch (link_w) and then to both ends, as the springs'.
     jk, jc, ks, cs, limit, kl, cl, theta0, jruns = joints[3:]
     Ur, Gr = rotations_view(u, n, n_rot), rotations_view(grad, n, n_rot)
-    W, link_t, link_g = work[10]
     if first and jruns.shape[0] > 0:
         joint_blocks(u, x0, R, n_rot, joints, work, h)
     for r in range(jruns.shape[0]):
@@ -703,7 +703,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                 en, fx, fy, fz = _joint_force(lx, ly, lz, qx, qy, qz, jk, jc, limit, kl, cl, h, li)
                 gx, gy, gz = turn_c(R, b, h * fx, h * fy, h * fz)  # back to the world: R f
                 px, py, pz = rho[0, li], rho[1, li], rho[2, li]
-                W[0, li], W[1, li], W[2, li] = -gx, -gy, -gz  # +g on a, -g on b
+                link_w[0, li], link_w[1, li], link_w[2, li] = -gx, -gy, -gz  # +g on a, -g on b
                 # the parent's rotation moves its anchor: d(rho x w)/dw = [rho]x, J^T g = g x rho
                 link_t[0, li] = gy * pz - gz * py
                 link_t[1, li] = gz * px - gx * pz
@@ -717,7 +717,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                 link_g[0, li] = -h * (ad[1] + cs[li] * tx)  # +g' on a, -g' on b
                 link_g[1, li] = -h * (ad[2] + cs[li] * ty)
                 link_g[2, li] = -h * (ad[3] + cs[li] * tz)
-            _scatter_run(G, W, l0, L, a0, b0, 3)
+            _scatter_run(G, link_w, l0, L, a0, b0, 3)
             for d in range(3):
                 for i in range(L):
                     Gr[d, b0 + i] += link_t[d, l0 + i]
@@ -728,8 +728,8 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                 lx, ly, lz, qx, qy, qz = _joint_error(U, Ur, x0, R, rho, h, li, a, b, False)
                 en, fx, fy, fz = _joint_force(lx, ly, lz, qx, qy, qz, jk, jc, limit, kl, cl, h, li)
                 energy += en
-                W[0, li], W[1, li], W[2, li] = -h * fx, -h * fy, -h * fz
-            _scatter_run(G, W, l0, L, a0, b0, 3)
+                link_w[0, li], link_w[1, li], link_w[2, li] = -h * fx, -h * fy, -h * fz
+            _scatter_run(G, link_w, l0, L, a0, b0, 3)
 
     # Contacts: point contacts, then triangle contacts.
     c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap, c_kappa, c_mu = contacts[:9]
