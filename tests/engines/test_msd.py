@@ -371,3 +371,19 @@ def test_a_contact_too_soft_for_its_load_is_said_in_the_result():
     assert stiff.diagnostics["warnings"] == [] and "penetrated" not in stiff.reason
     assert soft.diagnostics["max_penetration"] > 0.1 * 1.0  # the node radius is 1 m
     assert "contact_stiffness" in soft.reason and soft.diagnostics["warnings"]
+    # With contact_penetration the load raises a node contact's stiffness (up to 10x): the
+    # contact soft for its inertia holds the 5 kg cube at a few % of the radius.
+    loaded, _ = run_scene(
+        scene, "msd", {"contact_stiffness": 0.5, "contact_penetration": 0.01}, crit
+    )
+    assert loaded.diagnostics["warnings"] == [] and "penetrated" not in loaded.reason
+    assert loaded.diagnostics["max_penetration"] < 0.5 * soft.diagnostics["max_penetration"]
+
+
+def test_contact_penetration_is_off_by_default_and_checked_by_name():
+    from springmesh.engines.msd import Options
+    from springmesh.errors import ParameterError
+
+    assert Options().contact_penetration is None
+    with pytest.raises(ParameterError, match="contact_penetration"):
+        Options(contact_penetration=0.0)

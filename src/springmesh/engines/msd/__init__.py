@@ -31,6 +31,10 @@ class Options(EngineOptions):
     - ``contact_stiffness``: a contact's penalty stiffness in units of the pair's reduced
       mass over dt^2 (100: a contact 100x stiffer than one step's inertia; the penetration
       under a load is about load / stiffness).
+    - ``contact_penetration``: None, or a node's contact stiffens with its load: the last
+      step's normal force over this fraction of the node radius (the penetration under a
+      steady load), within 1-10x contact_stiffness. With contact_stiffness=10 and 0.01,
+      Configurable Joint meshes step about 1.5x faster (docs/msd.md).
     - ``rtol``: or below rtol times the step's largest velocity change (0: the absolute
       tolerance only).
     - ``surface_contact``: boxes (their corners and edge midpoints) and spheres also meet the
@@ -44,6 +48,7 @@ class Options(EngineOptions):
     tolerance: float = 1e-6
     rtol: float = 0.0
     contact_stiffness: float = 100.0
+    contact_penetration: float | None = None
     max_newton: int = 50
     max_cg: int = 1000
     surface_contact: bool = False
@@ -52,6 +57,8 @@ class Options(EngineOptions):
         check_positive("tolerance", self.tolerance)
         check_positive("rtol", self.rtol, allow_zero=True)
         check_positive("contact_stiffness", self.contact_stiffness)
+        if self.contact_penetration is not None:
+            check_positive("contact_penetration", self.contact_penetration)
         check_int("max_newton", self.max_newton, 1)
         check_int("max_cg", self.max_cg, 1)
         check_bool("surface_contact", self.surface_contact)

@@ -68,6 +68,7 @@ class Diagnostics:
 
 
 PENETRATION_WARNING = 0.1  # of the node radius
+LOAD_STIFFENING = 10.0  # a node contact's stiffness under load: at most this x contact_stiffness
 
 
 class _Bodies:
@@ -289,6 +290,16 @@ class MsdSimulation:
             ci[:, 3], normal, self._contact_keys[order], self._contact_slip[order],
             self._contact_lambda[order], self._contact_index[order, 2], turn, slip, lam,
         )  # fmt: skip
+        # With contact_penetration a node's contact stiffens with its load: the last step's
+        # normal force over that fraction of the node radius, so that a heavy load does not
+        # sink into the spheres while a light one keeps a soft contact, which Newton converges
+        # on fast; between contact_stiffness and LOAD_STIFFENING times it (without the cap, a
+        # pad that closes to a fixed width would raise the force and the stiffness for ever).
+        if opts.contact_penetration is not None:
+            on_mesh = ci[:, 0] != sv.WORLD  # side A a node or a surface triangle, not a body
+            base = cf[on_mesh, 10]
+            load = lam[on_mesh] / (opts.contact_penetration * self._radius)
+            cf[on_mesh, 10] = np.clip(load, base, LOAD_STIFFENING * base)
         contacts = (
             np.ascontiguousarray(ci[:, 0]), np.ascontiguousarray(ci[:, 1]),
             np.ascontiguousarray(cf[:, 0:3]), np.ascontiguousarray(ci[:, 2]),
