@@ -34,7 +34,7 @@ class Options(EngineOptions):
     - ``contact_penetration``: None, or a node's contact stiffens with its load: the last
       step's normal force over this fraction of the node radius (the penetration under a
       steady load), within 1-10x contact_stiffness. With contact_stiffness=10 and 0.01,
-      Configurable Joint meshes step about 1.5x faster (docs/msd.md).
+      Configurable Joint meshes step 1.2-1.5x faster (docs/msd.md).
     - ``rtol``: or below rtol times the step's largest velocity change (0: the absolute
       tolerance only).
     - ``surface_contact``: boxes (their corners and edge midpoints) and spheres also meet the
