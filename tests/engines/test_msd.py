@@ -372,7 +372,7 @@ def test_a_contact_too_soft_for_its_load_is_said_in_the_result():
     assert soft.diagnostics["max_penetration"] > 0.1 * 1.0  # the node radius is 1 m
     assert "contact_stiffness" in soft.reason and soft.diagnostics["warnings"]
     # With contact_penetration the load raises a node contact's stiffness (up to 10x): the
-    # contact soft for its inertia holds the 5 kg cube at a few % of the radius.
+    # contact soft for its inertia sinks less than half as deep under the 5 kg cube.
     loaded, _ = run_scene(
         scene, "msd", {"contact_stiffness": 0.5, "contact_penetration": 0.01}, crit
     )
