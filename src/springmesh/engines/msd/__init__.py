@@ -18,7 +18,8 @@ PACKAGE = "numba"
 CAPABILITIES = ("runtime-edits", "kinematic-bodies", "tearing")
 
 
-PRECISE_OPTIONS = {"tolerance": 1e-10}  # Newton to round-off: static measurements
+# Newton to round-off, in motion too: static measurements and the oracle checks.
+PRECISE_OPTIONS = {"tolerance": 1e-10, "rtol": 0.0}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,7 +37,9 @@ class Options(EngineOptions):
       steady load), within 1-10x contact_stiffness. With contact_stiffness=10 and 0.01,
       Configurable Joint meshes step 1.2-1.5x faster (docs/msd.md).
     - ``rtol``: or below rtol times the step's largest velocity change (0: the absolute
-      tolerance only).
+      tolerance only). The default 1e-3 keeps the solve's error within about a tenth of
+      backward Euler's own at dt = 0.01 while the mesh moves, and leaves the absolute
+      tolerance to govern as it comes to rest (docs/msd.md).
     - ``surface_contact``: boxes (their corners and edge midpoints) and spheres also meet the
       mesh's surface triangles, a shell of the node radius, with the force spread to the
       triangle's nodes: a load cannot slip between stretched nodes. Off: node spheres only,
@@ -46,7 +49,7 @@ class Options(EngineOptions):
     """
 
     tolerance: float = 1e-6
-    rtol: float = 0.0
+    rtol: float = 1e-3
     contact_stiffness: float = 100.0
     contact_penetration: float | None = None
     max_newton: int = 50
