@@ -543,13 +543,13 @@ def _joint_error(U, Ur, x0, R, rho, h, li, a, b, turning):
 
 
 @njit(inline="always")
-def _joint_force(lx, ly, lz, qx, qy, qz, jk, jc, limit, kl, cl, h, li):
-    """The linear drive, the soft limit and their dampers on the local error l and rate q:
-    (energy, force (3) in the parent's frame)."""
-    dr = drive_1(lx, ly, lz, jk[li])  # the linear drive: 1/2 k |e|^2
-    lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
+def _joint_force(dr, lm, qx, qy, qz, c, cl, h):
+    """The linear drive ``dr`` (links.drive_1), the soft limit ``lm`` (links.soft_limit_1), both
+    on the local error, and their dampers on the local rate q: (energy, force (3) in the
+    parent's frame). The loops call the two laws themselves: called from in here, numba left
+    them calls that LLVM could not vectorise (the CJ gradient loop ran scalar, 2.4-2.9x slower)."""
     # dampers: c on every axis, the limit's c_l on the axes beyond the limit
-    cx, cy, cz = jc[li] + cl[li] * lm[4], jc[li] + cl[li] * lm[5], jc[li] + cl[li] * lm[6]
+    cx, cy, cz = c + cl * lm[4], c + cl * lm[5], c + cl * lm[6]
     energy = dr[0] + lm[0] + 0.5 * h * (cx * qx * qx + cy * qy * qy + cz * qz * qz)
     return energy, dr[1] + lm[1] + cx * qx, dr[2] + lm[2] + cy * qy, dr[3] + lm[3] + cz * qz
 
@@ -581,15 +581,16 @@ def joint_blocks(u, x0, R, n_rot, joints, work, h):
                 lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
                 base, extra = hh * jk[li] + h * jc[li], hh * kl[li] + h * cl[li]
                 s0, s1, s2 = base + extra * lm[4], base + extra * lm[5], base + extra * lm[6]
-                e = 0
-                for p in range(3):
-                    for q in range(p, 3):
-                        joint_h[e, li] = (
-                            R[p, 0, b] * s0 * R[q, 0, b]
-                            + R[p, 1, b] * s1 * R[q, 1, b]
-                            + R[p, 2, b] * s2 * R[q, 2, b]
-                        )
-                        e += 1
+                # R diag(s) R^T, written out (a loop over its entries kept this loop scalar)
+                r00, r01, r02 = R[0, 0, b], R[0, 1, b], R[0, 2, b]
+                r10, r11, r12 = R[1, 0, b], R[1, 1, b], R[1, 2, b]
+                r20, r21, r22 = R[2, 0, b], R[2, 1, b], R[2, 2, b]
+                joint_h[0, li] = s0 * r00 * r00 + s1 * r01 * r01 + s2 * r02 * r02
+                joint_h[1, li] = s0 * r00 * r10 + s1 * r01 * r11 + s2 * r02 * r12
+                joint_h[2, li] = s0 * r00 * r20 + s1 * r01 * r21 + s2 * r02 * r22
+                joint_h[3, li] = s0 * r10 * r10 + s1 * r11 * r11 + s2 * r12 * r12
+                joint_h[4, li] = s0 * r10 * r20 + s1 * r11 * r21 + s2 * r12 * r22
+                joint_h[5, li] = s0 * r20 * r20 + s1 * r21 * r21 + s2 * r22 * r22
             _add_run(diag, joint_h, l0, L, a0, b0, 6)
             for i in range(L):
                 li, a, b = l0 + i, a0 + i, b0 + i
@@ -700,7 +701,9 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
             for i in range(L):
                 li, a, b = l0 + i, a0 + i, b0 + i
                 lx, ly, lz, qx, qy, qz = _joint_error(U, Ur, x0, R, rho, h, li, a, b, True)
-                en, fx, fy, fz = _joint_force(lx, ly, lz, qx, qy, qz, jk, jc, limit, kl, cl, h, li)
+                dr = drive_1(lx, ly, lz, jk[li])  # the linear drive: 1/2 k |e|^2
+                lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
+                en, fx, fy, fz = _joint_force(dr, lm, qx, qy, qz, jc[li], cl[li], h)
                 gx, gy, gz = turn_c(R, b, h * fx, h * fy, h * fz)  # back to the world: R f
                 px, py, pz = rho[0, li], rho[1, li], rho[2, li]
                 link_w[0, li], link_w[1, li], link_w[2, li] = -gx, -gy, -gz  # +g on a, -g on b
@@ -726,7 +729,9 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
             for i in range(L):
                 li, a, b = l0 + i, a0 + i, b0 + i
                 lx, ly, lz, qx, qy, qz = _joint_error(U, Ur, x0, R, rho, h, li, a, b, False)
-                en, fx, fy, fz = _joint_force(lx, ly, lz, qx, qy, qz, jk, jc, limit, kl, cl, h, li)
+                dr = drive_1(lx, ly, lz, jk[li])  # the linear drive: 1/2 k |e|^2
+                lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
+                en, fx, fy, fz = _joint_force(dr, lm, qx, qy, qz, jc[li], cl[li], h)
                 energy += en
                 link_w[0, li], link_w[1, li], link_w[2, li] = -h * fx, -h * fy, -h * fz
             _scatter_run(G, link_w, l0, L, a0, b0, 3)
