@@ -318,7 +318,7 @@ def test_d_mean_within_half_a_percent_of_the_oracle_without_friction(
 
 
 def test_relative_tolerance_saves_work_in_motion_and_leaves_the_rest_state_exact():
-    # rtol (default 1e-3) loosens the solve to a fraction of the step's velocity change while
+    # rtol (off by default) loosens the solve to a fraction of the step's velocity change while
     # the mesh moves; as it comes to rest the change vanishes and the absolute tolerance
     # governs, so the rest state is the one a solve to the absolute tolerance alone reaches.
     top = sm.grid((6, 6), size=(6, 6))
@@ -329,7 +329,7 @@ def test_relative_tolerance_saves_work_in_motion_and_leaves_the_rest_state_exact
         result, sim = run_scene(scene, "msd", {"rtol": rtol}, RestCriterion(speed=1e-4))
         assert result.settled, result.reason
         runs[rtol] = result.d_mean, sim.diagnostics.cg_iterations / sim.diagnostics.steps
-    assert engines.make_options("msd").rtol == 1e-3
+    assert engines.make_options("msd").rtol == 0.0
     assert runs[1e-3][0] == pytest.approx(runs[0.0][0], rel=1e-4)
     assert runs[1e-3][1] < 0.9 * runs[0.0][1]
     assert engines.precise_options("msd")["rtol"] == 0.0  # static measurements solve to round-off

@@ -37,9 +37,10 @@ class Options(EngineOptions):
       steady load), within 1-10x contact_stiffness. With contact_stiffness=10 and 0.01,
       Configurable Joint meshes step 1.2-1.5x faster (docs/msd.md).
     - ``rtol``: or below rtol times the step's largest velocity change (0: the absolute
-      tolerance only). The default 1e-3 keeps the solve's error within about a tenth of
-      backward Euler's own at dt = 0.01 while the mesh moves, and leaves the absolute
-      tolerance to govern as it comes to rest (docs/msd.md).
+      tolerance only). 1e-3 keeps the solve's error within about a tenth of backward
+      Euler's own at dt = 0.01 while the mesh moves and steps Configurable Joint meshes
+      1.3-1.4x faster; not the default, as fewer of the full reproduction's large SJ beds
+      then settle within 60 s (docs/msd.md).
     - ``surface_contact``: boxes (their corners and edge midpoints) and spheres also meet the
       mesh's surface triangles, a shell of the node radius, with the force spread to the
       triangle's nodes: a load cannot slip between stretched nodes. Off: node spheres only,
@@ -49,7 +50,7 @@ class Options(EngineOptions):
     """
 
     tolerance: float = 1e-6
-    rtol: float = 1e-3
+    rtol: float = 0.0
     contact_stiffness: float = 100.0
     contact_penetration: float | None = None
     max_newton: int = 50
@@ -75,8 +76,9 @@ def version() -> str:
 def settings(options: Options) -> str:
     """What the options mean, in words (for reports)."""
     return (
-        f"backward Euler, Newton-PCG to {options.tolerance:g} m/s, "
-        f"contact stiffness {options.contact_stiffness:g} m/dt^2"
+        f"backward Euler, Newton-PCG to {options.tolerance:g} m/s"
+        + (f" or {options.rtol:g} of the step's velocity change, " if options.rtol else ", ")
+        + f"contact stiffness {options.contact_stiffness:g} m/dt^2"
         + (", surface contact" if options.surface_contact else "")
     )
 
