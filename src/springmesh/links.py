@@ -314,35 +314,55 @@ def static_force(
 
 
 # -- strain-dependent links and tearing (the original's stiffening material) ------------------
+@njit(cache=True, inline="always")
+def strain_1(wx: float, wy: float, wz: float, rest: float, stretch: bool) -> float:
+    """A link's strain from its law's variable w over its rest length: where the law acts on
+    the link vector itself (``stretch``: axial springs) (|w| - rest) / rest, else (unity: the
+    anchors' separation; configurable: the anchor error) |w| / rest."""
+    length = math.sqrt(wx * wx + wy * wy + wz * wz)
+    return (length - rest) / rest if stretch else length / rest
+
+
+@njit(cache=True, inline="always")
+def strain_coefficients_1(k0: float, c0: float, strain: float, alpha: float, beta: float):
+    """The original's strain-dependent coefficients: k0 + (strain alpha)^2, c0 + (strain beta)^2."""
+    return k0 + (strain * alpha) ** 2, c0 + (strain * beta) ** 2
+
+
+@njit(cache=True)
+def _strains(w, rest, stretch, out):
+    for i in range(w.shape[0]):
+        out[i] = strain_1(w[i, 0], w[i, 1], w[i, 2], rest[i], stretch)
+
+
 def link_strain(
     top: Topology,
     material: Material,
     positions: np.ndarray,
     quaternions: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(M,) strain of each link: the stretch of its law's variable over its rest length.
-
-    axial: (|d| - r) / r; unity: |d - d0| / r (the anchors' separation); configurable:
-    |e| / r (the anchor error)."""
-    r = np.asarray(top.rest_length, dtype=float)
+    """(M,) strain of each link (:func:`strain_1`): axial (|d| - r) / r; unity |d - d0| / r
+    (the anchors' separation); configurable |e| / r (the anchor error)."""
+    r = np.ascontiguousarray(top.rest_length, dtype=float)
     model = model_of(material)
     if model == "axial":
-        d = np.linalg.norm(link_vectors(top.links, positions), axis=1)
-        return (d - r) / r
-    if model == "unity":
+        w = link_vectors(top.links, positions)
+    elif model == "unity":
         w = link_vectors(top.links, positions) - link_vectors(top.links, top.positions)
-        return np.linalg.norm(w, axis=1) / r
-    return np.linalg.norm(anchor_error(top, positions, quaternions), axis=1) / r
+    else:
+        w = anchor_error(top, positions, quaternions)
+    out = np.empty(len(r))
+    _strains(np.ascontiguousarray(w, dtype=float), r, model == "axial", out)
+    return out
 
 
 def strain_coefficients(
     k0: np.ndarray, c0: np.ndarray, strain: np.ndarray, material: Material
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The original's strain-dependent coefficients: k = k0 + (strain alpha)^2 and
-    c = c0 + (strain beta)^2 (alpha, beta: the material's strain_stiffening and
-    strain_damping)."""
+    """The original's strain-dependent coefficients (:func:`strain_coefficients_1`), k and c
+    of every link (alpha, beta: the material's strain_stiffening and strain_damping)."""
     a, b = material.strain_stiffening, material.strain_damping
-    return k0 + (strain * a) ** 2, c0 + (strain * b) ** 2
+    return strain_coefficients_1(k0, c0, strain, a, b)
 
 
 def torn(

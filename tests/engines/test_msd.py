@@ -21,19 +21,7 @@ from tests.helpers import vertical_chain
 
 def captured_step(sim):
     """The arguments of the solver's next step (the problem as the kernels see it)."""
-    seen = {}
-    solve = sv.solve_step
-
-    def spy(*args):
-        seen["args"] = args
-        return solve(*args)
-
-    sv.solve_step = spy
-    try:
-        sim.step(1)
-    finally:
-        sv.solve_step = solve
-    return seen["args"]
+    return sim._step_problem()
 
 
 @pytest.mark.parametrize(

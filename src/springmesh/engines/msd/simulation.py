@@ -18,12 +18,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from springmesh import links, measure
 from springmesh.engines.msd import Options
 from springmesh.engines.msd import contacts as ct
 from springmesh.engines.msd import solver as sv
+from springmesh.engines.msd import step as kernel
 from springmesh.engines.protocol import (
     State,
     check_node_forces,
@@ -86,7 +86,11 @@ class _Bodies:
         self.quaternion = np.zeros((0, 4))  # (w, x, y, z)
         self.velocity = np.zeros((0, 6))
         self.bound = np.zeros(0)  # bounding-sphere radius
-        self.target: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # kinematic targets
+        # kinematic targets: where a kinematic body is after the next step
+        self.target_on = np.zeros(0, bool)
+        self.target_position = np.zeros((0, 3))
+        self.target_quaternion = np.zeros((0, 4))
+        self.last_turn = np.zeros((0, 3))  # each body's rotation vector over the last step
 
     def __len__(self) -> int:
         return len(self.mass)
@@ -103,7 +107,14 @@ class _Bodies:
         self.quaternion = cat(self.quaternion, quaternion)
         self.velocity = cat(self.velocity, np.zeros(6))
         self.bound = np.where(self.shape == ct.BOX, np.linalg.norm(self.half, axis=1), self.radius)
+        self.target_on = cat(self.target_on, False)
+        self.target_position = cat(self.target_position, position)
+        self.target_quaternion = cat(self.target_quaternion, quaternion)
+        self.last_turn = cat(self.last_turn, np.zeros(3))
         return len(self) - 1
+
+    def arrays(self) -> kernel.Bodies:
+        return kernel.Bodies(*(getattr(self, f) for f in kernel.Bodies._fields))
 
 
 def _object_body(o: RigidObject) -> tuple:
@@ -134,34 +145,45 @@ def link_runs(links: np.ndarray, built: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 class MsdSimulation:
-    """A Scene stepped by springmesh's implicit solver. State is numpy arrays in topology order."""
+    """A Scene stepped by springmesh's implicit solver. State is numpy arrays in topology order;
+    ``step(n)`` makes all n steps in one compiled call (step.py)."""
 
     engine = "msd"
 
     def __init__(self, scene: Scene, options: Options | None = None) -> None:
         self.scene = scene
         self.options = options or Options()
+        opts = self.options
         top, mat = scene.topology, scene.material
         h = scene.dt
         n = top.n_nodes
-        self._steps = 0
         self.diagnostics = Diagnostics(node_radius=scene.material.radius(scene.topology))
-        self._x = top.positions.astype(np.float64).copy()
-        self._v = np.zeros((n, 3))
-        self._pinned = scene.fixed.copy()
-        self._pin_velocity = np.zeros((n, 3))  # a dragged pin's velocity over the next step
-        self._external = np.zeros((n, 3))
-        self._node_mass = np.full(n, float(mat.node_mass))
-        self._node_drag = h * mat.linear_drag * self._node_mass
+        self._radius = float(mat.radius(top))
+        self._rotating = mat.joint == "configurable" and not mat.freeze_rotation
+        n_rot = n if self._rotating else 0
+        self._n_rot = n_rot
+        node_mass = np.full(n, float(mat.node_mass))
+        inertia = np.full(n_rot, 0.4 * mat.node_mass * self._radius**2)
         weight = np.array([0.0, 0.0, -scene.gravity * mat.node_mass])
         self._node_weight = np.tile(weight if mat.node_gravity else np.zeros(3), (n, 1))
-        self._radius = float(mat.radius(top))
-        self._collider = np.ones(n, bool) if mat.colliders == "all" else top.layer == 0
+        self._external = np.zeros((n, 3))
+        self._nodes = kernel.Nodes(
+            x=top.positions.astype(np.float64).copy(),
+            v=np.zeros((n, 3)),
+            q=np.tile([1.0, 0.0, 0.0, 0.0], (n_rot, 1)),  # node orientations
+            w=np.zeros((n_rot, 3)),  # node angular velocities (world)
+            pinned=scene.fixed.copy(),
+            node_free=~scene.fixed,
+            pin_velocity=np.zeros((n, 3)),  # a dragged pin's velocity over the next step
+            force=self._node_weight.copy(),  # weight + external forces
+            broken=np.zeros(top.n_links, bool),  # topology order
+        )
+        collider = np.ones(n, bool) if mat.colliders == "all" else top.layer == 0
         # Surface contact: the colliding layers' triangles, those of torn links left out.
         self._triangles = np.zeros((0, 3), np.int64)
-        if self.options.surface_contact:
+        if opts.surface_contact:
             tri = top.triangles.astype(np.int64)
-            self._triangles = np.ascontiguousarray(tri[self._collider[tri].all(axis=1)])
+            self._triangles = np.ascontiguousarray(tri[collider[tri].all(axis=1)])
 
         # Links. Those between two fixed nodes can never act: left out.
         fixed = scene.fixed
@@ -173,41 +195,53 @@ class MsdSimulation:
         m = len(la)
         none_i, none3 = np.zeros(0, np.int64), np.zeros((3, 0))
         no_runs = np.zeros((0, 4), np.uint64)
-        self._rotating = mat.joint == "configurable" and not mat.freeze_rotation
-        n_rot = n if self._rotating else 0
-        self._n_rot = n_rot
-        self._q = np.tile([1.0, 0.0, 0.0, 0.0], (n_rot, 1))  # node orientations
-        self._w = np.zeros((n_rot, 3))  # node angular velocities (world)
-        inertia = np.full(n_rot, 0.4 * mat.node_mass * self._radius**2)
-        self._node_inertia = inertia
-        self._node_angular_drag = h * mat.angular_drag * inertia
+        z = np.zeros(0)
         if mat.joint == "configurable":
             ks, cs = mat.angular_coefficients(top)
             limit = top.spacing if mat.linear_limit is None else mat.linear_limit
             d0 = np.ascontiguousarray((top.positions[la] - top.positions[lb]).T)  # a from b
-            self._joints = (
-                la, lb, d0, k, c, np.full(m, ks), np.full(m, cs), np.full(m, float(limit)),
-                mat.limit_factor * k, mat.limit_factor * c, np.zeros((3, m)), runs,
+            joints = (
+                la, lb, d0, k.copy(), c.copy(), np.full(m, ks), np.full(m, cs),
+                np.full(m, float(limit)), mat.limit_factor * k, mat.limit_factor * c,
+                np.zeros((3, m)), runs,
             )  # fmt: skip
-            self._springs = (none_i, none_i, np.zeros((3, 0)), *(np.zeros(0),) * 4, no_runs)
+            springs = (none_i, none_i, np.zeros((3, 0)), z, z, z, z, no_runs)
+            law = kernel.CONFIGURABLE
         else:
             if mat.spring_model == "axial":
                 offset = np.zeros((m, 3))
                 lo = np.ascontiguousarray(top.rest_length[keep], dtype=float)
                 hi = lo.copy()
+                law = kernel.AXIAL
             else:
                 offset = links.link_vectors(top.links, top.positions)[keep]
                 lo_hi = links.spring_range(mat)
                 lo, hi = np.full(m, lo_hi[0]), np.full(m, lo_hi[1])
-            self._springs = (la, lb, np.ascontiguousarray(offset.T), lo, hi, k, c, runs)
-            z = np.zeros(0)
-            self._joints = (none_i, none_i, none3, z, z, z, z, z, z, z, none3, no_runs)
-        self._n_springs, self._n_joints = len(self._springs[0]), len(self._joints[0])
-        # Strain-dependent links and tearing: the base coefficients of the links built, and
-        # which of the topology's links have broken.
+                law = kernel.UNITY
+            springs = (la, lb, np.ascontiguousarray(offset.T), lo, hi, k.copy(), c.copy(), runs)
+            joints = (none_i, none_i, none3, z, z, z, z, z, z, z, none3, no_runs)
+        ns, nj = len(springs[0]), len(joints[0])
+        inf = np.inf
+        g = scene.ground
+        self._model = kernel.Model(
+            h=float(h), gravity=float(scene.gravity), n_rot=n_rot, node_mass=node_mass,
+            node_drag=h * mat.linear_drag * node_mass, node_inertia=inertia,
+            node_angular_drag=h * mat.angular_drag * inertia, radius=self._radius,
+            node_mu=float(mat.friction), collider=collider, springs=springs, joints=joints,
+            law=law, rest=np.ascontiguousarray(top.rest_length[keep], dtype=float),
+            k0=k.copy(), c0=c.copy(), alpha=float(mat.strain_stiffening),
+            beta=float(mat.strain_damping),
+            break_strain=inf if mat.break_strain is None else float(mat.break_strain),
+            break_force=inf if mat.break_force is None else float(mat.break_force),
+            limit_factor=float(mat.limit_factor), link_index=keep.astype(np.int64),
+            ground=g is not None, ground_z=float(g.height) if g else 0.0,
+            ground_mu=float(g.friction) if g else 0.0,
+            stiffness=float(opts.contact_stiffness),
+            penetration=-1.0 if opts.contact_penetration is None else opts.contact_penetration,
+            load_stiffening=LOAD_STIFFENING, tol=float(opts.tolerance), rtol=float(opts.rtol),
+            max_newton=int(opts.max_newton), max_cg=int(opts.max_cg),
+        )  # fmt: skip
         self._link_index = keep
-        self._k0, self._c0 = k.copy(), c.copy()
-        self._broken = np.zeros(top.n_links, bool)
 
         self._bodies = _Bodies()
         self._object_body: list[int] = []  # body index of each object
@@ -215,30 +249,24 @@ class MsdSimulation:
         self._added: list[RigidObject] = []
         for i, o in enumerate(scene.objects):
             self._add_body(o, scene.object_position(i))
-        self._ground = scene.ground
-        # Contacts of the last step (friction's memory, and the reports).
-        self._contact_keys = np.zeros(0, np.int64)
-        self._contact_slip = np.zeros((0, 3))
-        self._contact_lambda = np.zeros(0)
-        self._contact_force = np.zeros((0, 3))
-        self._contact_index = np.zeros((0, 3), np.int64)
-        self._contact_triangle = np.zeros((0, 3), np.int64)
+        self._memory = kernel.memory(64)  # the contacts (grown when a step needs more)
+        self._counters = np.zeros(kernel.N_COUNTERS, np.int64)
+        self._stats = np.zeros(4)  # the solver's last step
+        self._totals = np.zeros(kernel.N_TOTALS)
         self._state_cache: State | None = None
-        self._stats = np.zeros(4)
-        self._last_change: np.ndarray | None = None  # u - u0 of the last step
-        self._layout_cache: tuple | None = None  # see _layout
-        self._last_turn: np.ndarray | None = None  # each body's rotation vector, last step
-        self._node_force = self._node_weight.copy()  # weight + external forces
-        # Per-step work arrays (their sizes change only with the contacts).
-        ns, nj = self._n_springs, self._n_joints
-        self._work_links = (
-            np.zeros((3, ns)), np.zeros(ns), np.zeros((6, ns)), np.zeros((3, nj)),
-            np.zeros((6, nj)), np.zeros(nj), np.zeros((6, n)), np.zeros((n_rot, 6)),
-        )  # fmt: skip
-        # scratch of the link passes: a force per link, and per joint two more where nodes turn
+        self._layout_cache: kernel.Layout | None = None  # see _layout
+        self._last_change = np.zeros(0)  # u - u0 of the last step
+        # Per-step work arrays of the link passes (their sizes are the mesh's).
         nt = nj if n_rot else 0
-        self._link_w = (np.zeros((3, max(ns, nj))), np.zeros((3, nt)), np.zeros((3, nt)))
-        self._diag_x = np.zeros((n_rot, 3, 3))
+        self._work = (
+            (np.zeros((3, ns)), np.zeros(ns), np.zeros((6, ns)), np.zeros((3, nj)),
+             np.zeros((6, nj)), np.zeros(nj), np.zeros((6, n)), np.zeros((n_rot, 6))),
+            # scratch of the link passes: a force per link, and per joint two more where
+            # nodes turn
+            (np.zeros((3, max(ns, nj))), np.zeros((3, nt)), np.zeros((3, nt))),
+            np.zeros((n_rot, 3, 3)),
+        )  # fmt: skip
+        self._args: tuple | None = None  # the kernel's arguments (see _kernel_args)
 
     # -- building ----------------------------------------------------------------------------
     def _add_body(self, o: RigidObject, position: np.ndarray) -> int:
@@ -247,7 +275,17 @@ class MsdSimulation:
             shape, half, radius, mass, inertia, o.friction, True, position, o.quaternion
         )
         self._object_body.append(b)
+        self._args = self._layout_cache = None
         return b
+
+    def _kernel_args(self) -> tuple:
+        """What step.advance takes, kept until an edit changes an array's size."""
+        if self._args is None:
+            self._args = (
+                self._model, self._nodes, self._bodies.arrays(), self._layout(), self._memory,
+                self._counters, self._work, self._stats, self._totals,
+            )  # fmt: skip
+        return self._args
 
     # -- running -----------------------------------------------------------------------------
     @property
@@ -256,256 +294,92 @@ class MsdSimulation:
 
     @property
     def time(self) -> float:
-        return self._steps * self.scene.dt
+        return int(self._totals[kernel.STEPS]) * self.scene.dt
 
     def step(self, n: int = 1) -> None:
-        for _ in range(int(n)):
-            self._step_once()
+        left = int(n)
+        c = self._counters
+        while left > 0:
+            left -= kernel.advance(left, *self._kernel_args())
+            if c[kernel.NEEDED]:
+                self._grow_memory(int(c[kernel.NEEDED]))
+            if c[kernel.TORE]:
+                self._open_surface()
         self._state_cache = None
+        t, d = self._totals, self.diagnostics
+        d.steps, d.newton_iterations = int(t[kernel.STEPS]), int(t[kernel.NEWTON])
+        d.cg_iterations, d.unconverged_steps = int(t[kernel.CG]), int(t[kernel.UNCONVERGED])
+        d.worst_residual, d.max_penetration = float(t[kernel.WORST]), float(t[kernel.DEEPEST])
+        d.contacts = int(t[kernel.CONTACTS])
 
-    def _step_once(self) -> None:
-        h = self.scene.dt
-        opts = self.options
-        n, n_rot, bodies = len(self._x), self._n_rot, self._bodies
-        nb = len(bodies)
-        R = np.empty((nb, 3, 3))
-        sv.quat_matrices(bodies.quaternion, R)
-        # Kinematic velocities over this step: the pads' targets (else they hold still).
-        bodies.velocity[~bodies.free] = 0.0
-        for b, (p, q) in bodies.target.items():
-            bodies.velocity[b, :3] = (p - bodies.position[b]) / h
-            turn = (
-                Rotation.from_quat(q, scalar_first=True)
-                * Rotation.from_quat(bodies.quaternion[b], scalar_first=True).inv()
-            )
-            bodies.velocity[b, 3:] = turn.as_rotvec() / h
-        if self.scene.material.strain_dependent:
-            self._update_coefficients()
-        ci, cf, c_tri, c_bary = self._find_contacts(R)
-        normal = np.ascontiguousarray(cf[:, 6:9])
-        slip, lam = np.zeros((len(ci), 3)), np.zeros(len(ci))
-        order = np.argsort(self._contact_keys, kind="stable")
-        turn = self._last_turn if self._last_turn is not None else np.zeros((nb, 3))
-        ct.carry_contacts(
-            ci[:, 3], normal, self._contact_keys[order], self._contact_slip[order],
-            self._contact_lambda[order], self._contact_index[order, 2], turn, slip, lam,
-        )  # fmt: skip
-        # With contact_penetration a node's contact stiffens with its load: the last step's
-        # normal force over that fraction of the node radius, so that a heavy load does not
-        # sink into the spheres while a light one keeps a soft contact, which Newton converges
-        # on fast; between contact_stiffness and LOAD_STIFFENING times it (without the cap, a
-        # pad that closes to a fixed width would raise the force and the stiffness for ever).
-        if opts.contact_penetration is not None:
-            on_mesh = ci[:, 0] != sv.WORLD  # side A a node or a surface triangle, not a body
-            base = cf[on_mesh, 10]
-            load = lam[on_mesh] / (opts.contact_penetration * self._radius)
-            cf[on_mesh, 10] = np.clip(load, base, LOAD_STIFFENING * base)
-        contacts = (
-            np.ascontiguousarray(ci[:, 0]), np.ascontiguousarray(ci[:, 1]),
-            np.ascontiguousarray(cf[:, 0:3]), np.ascontiguousarray(ci[:, 2]),
-            np.ascontiguousarray(cf[:, 3:6]), normal, np.ascontiguousarray(cf[:, 9]),
-            np.ascontiguousarray(cf[:, 10]), np.ascontiguousarray(cf[:, 11]), slip, lam,
-            c_tri, c_bary,
-        )  # fmt: skip
+    def _grow_memory(self, needed: int) -> None:
+        cap = max(2 * len(self._memory.keys), needed)
+        self._memory = kernel.memory(cap, self._memory, int(self._counters[kernel.COUNT]))
+        self._args = None
 
-        # Node rotations at the start of the step, and each joint's relative rotation.
-        if n_rot:
-            Rn = np.empty((n_rot, 3, 3))
-            sv.quat_matrices(self._q, Rn)
-            sv.relative_rotations(self._q, self._joints[0], self._joints[1], Rn, self._joints[10])
-            Rn = np.ascontiguousarray(Rn.transpose(1, 2, 0))  # component-major, as the kernels
-        else:
-            Rn = _NO_ROTATIONS
-        nodes = (
-            h, n_rot, self._node_mass, self._node_drag, self._node_inertia,
-            self._node_angular_drag, np.ascontiguousarray(self._x.T),
-            np.ascontiguousarray(self._node_force.T), Rn,
-        )  # fmt: skip
-        body_mass = np.zeros((nb, 6, 6))
-        for b in range(nb):
-            body_mass[b, :3, :3] = bodies.mass[b] * np.eye(3)
-            body_mass[b, 3:, 3:] = (R[b] * bodies.inertia[b]) @ R[b].T
-        body_force = np.zeros((nb, 6))
-        body_force[:, 2] = -self.scene.gravity * bodies.mass
+    def _open_surface(self) -> None:
+        """Where a link tore, its triangles leave the surface (the mesh opens there)."""
+        keep = measure.intact_triangles(
+            self._triangles, self.scene.topology.links, self._nodes.broken
+        )
+        self._triangles = np.ascontiguousarray(self._triangles[keep])
+        self._args = self._layout_cache = None
 
-        # Unknowns: node velocities, node angular velocities, body velocities.
-        free, inv_mass, pinned_dofs, pinned_rot_dofs = self._layout()
-        u0 = np.concatenate([self._v.T.ravel(), self._w.T.ravel(), bodies.velocity.ravel()])
-        u0[pinned_dofs] = self._pin_velocity.T.ravel()[pinned_dofs]
-        u0[pinned_rot_dofs] = 0.0
-        u = u0.copy()
-        last = self._last_change
-        if last is not None and len(last) == len(u):
-            # The first guess: the last step's velocity change again (the motion is smooth
-            # where it is damped; a guess never changes the answer, only the work).
-            u += np.where(free, last, 0.0)
-        contact_f = np.zeros((len(ci), 3))
-        work = (
-            *self._work_links, np.zeros((len(ci), 6)), contact_f, self._link_w, self._diag_x
-        )  # fmt: skip
-        stats = self._stats
-        settings = (
-            float(opts.tolerance), float(opts.rtol), int(opts.max_newton), int(opts.max_cg),
-            int(stats[0]),  # the last step's Newton iterations (solve_step's first forcing)
-        )  # fmt: skip
-        sv.solve_step(
-            u, u0, free, inv_mass, nodes, self._springs, self._joints, (body_mass, body_force),
-            contacts, work, settings, stats,
-        )  # fmt: skip
-        deepest = ct.finish_contacts(u, n, h, 3 * n + 3 * n_rot, 3 * n if n_rot else -1, contacts)
-        d = self.diagnostics
-        d.steps += 1
-        d.newton_iterations += int(stats[0])
-        d.cg_iterations += int(stats[1])
-        d.unconverged_steps += int(stats[2] == 0.0)
-        d.worst_residual = max(d.worst_residual, float(stats[3]))
-        d.max_penetration = max(d.max_penetration, float(deepest))
-        d.contacts = len(ci)
-        self._contact_keys, self._contact_slip, self._contact_lambda = ci[:, 3].copy(), slip, lam
-        self._contact_force, self._contact_index = contact_f, ci[:, :3].copy()
-        self._contact_triangle = c_tri
-
-        # Advance.
-        self._last_change = u - u0
-        self._v = u[: 3 * n].reshape(3, n).T.copy()
-        self._x = self._x + h * self._v
-        self._pin_velocity[:] = 0.0
-        if n_rot:
-            self._w = u[3 * n : 3 * n + 3 * n_rot].reshape(3, n_rot).T.copy()
-            sv.integrate_rotations(self._q, self._w, h)
-        if nb:
-            bodies.velocity = u[3 * n + 3 * n_rot :].reshape(-1, 6).copy()
-            self._last_turn = h * bodies.velocity[:, 3:]
-            bodies.position = bodies.position + h * bodies.velocity[:, :3]
-            sv.integrate_rotations(
-                bodies.quaternion, np.ascontiguousarray(bodies.velocity[:, 3:]), h
-            )
-            for b, (p, q) in bodies.target.items():
-                bodies.position[b], bodies.quaternion[b] = p, q
-            bodies.target = {}
-        self._steps += 1
-        if self.scene.material.tears:
-            self._tear()
-
-    # -- strain-dependent links and tearing ----------------------------------------------------
-    def _quaternions(self) -> np.ndarray | None:
-        return self._q if self._n_rot else None
-
-    def _set_coefficients(self, k: np.ndarray, c: np.ndarray) -> None:
-        """Every link's k and c (the links built, in their order), in place: the kernels read
-        the same arrays."""
-        mat = self.scene.material
-        if self._n_joints:
-            j = self._joints
-            j[3][:], j[4][:] = k, c
-            j[8][:], j[9][:] = mat.limit_factor * k, mat.limit_factor * c
-        else:
-            self._springs[5][:], self._springs[6][:] = k, c
-
-    def _update_coefficients(self) -> None:
-        """k = k0 + (strain alpha)^2, c = c0 + (strain beta)^2 at the start of the step."""
-        top, mat = self.scene.topology, self.scene.material
-        strain = links.link_strain(top, mat, self._x, self._quaternions())[self._link_index]
-        k, c = links.strain_coefficients(self._k0, self._c0, strain, mat)
-        alive = ~self._broken[self._link_index]
-        self._set_coefficients(k * alive, c * alive)
-
-    def _tear(self) -> None:
-        """Break, for good, the links that passed the material's strain or force."""
-        top, mat = self.scene.topology, self.scene.material
-        now = links.torn(top, mat, self._x, self._quaternions()) & ~self._broken
-        now[np.setdiff1d(np.arange(top.n_links), self._link_index)] = False
-        if not now.any():
-            return
-        self._broken |= now
-        alive = ~self._broken[self._link_index]
-        j, sp = self._joints, self._springs
-        if self._n_joints:
-            for a in (j[3], j[4], j[5], j[6], j[8], j[9]):
-                a *= alive
-        else:
-            sp[5][:] *= alive
-            sp[6][:] *= alive
-        self._k0, self._c0 = self._k0 * alive, self._c0 * alive
-        if len(self._triangles):  # the surface opens where a link tore
-            keep = measure.intact_triangles(self._triangles, top.links, self._broken)
-            self._triangles = np.ascontiguousarray(self._triangles[keep])
+    def _step_problem(self) -> tuple:
+        """The arguments solver.solve_step gets in the next step (the problem as the kernels
+        see it), without making the step: for tests of the solver's derivatives."""
+        needed = kernel.contacts_needed(*self._kernel_args()[:5])
+        if needed > len(self._memory.keys):
+            self._grow_memory(needed)
+        return kernel.problem(*self._kernel_args()[:8])
 
     def broken_links(self) -> np.ndarray:
         """(M,) bool in topology link order: the links broken so far."""
-        return self._broken.copy()
+        return self._nodes.broken.copy()
 
-    def _layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Which unknowns are free, their inverse masses (the fallback descent's scale), and
-        the pinned nodes' unknowns; kept until a pin or a body changes them."""
+    def _layout(self) -> kernel.Layout:
+        """Which unknowns are free, their inverse masses (the fallback descent's scale), the
+        pinned nodes' unknowns, and the surface; kept until a pin or a body changes them."""
         if self._layout_cache is None:
-            n, n_rot, b = len(self._x), self._n_rot, self._bodies
+            n, n_rot, b = len(self._nodes.x), self._n_rot, self._bodies
+            pinned, model = self._nodes.pinned, self._model
             free = np.concatenate(
-                [np.tile(~self._pinned, 3), np.tile(~self._pinned[:n_rot], 3),
-                 np.repeat(b.free, 6)]
-            )  # fmt: skip
+                [np.tile(~pinned, 3), np.tile(~pinned[:n_rot], 3), np.repeat(b.free, 6)]
+            )
             moments = b.inertia.min(axis=1) if len(b) else np.zeros(0)
             inv_mass = np.concatenate(
-                [np.tile(1.0 / self._node_mass, 3), np.tile(1.0 / self._node_inertia, 3),
+                [np.tile(1.0 / model.node_mass, 3), np.tile(1.0 / model.node_inertia, 3),
                  (1.0 / np.stack([b.mass] * 3 + [moments] * 3, axis=1)).ravel()]
             )  # fmt: skip
-            pinned = np.flatnonzero(self._pinned)
-            dofs = (n * np.arange(3)[:, None] + pinned).ravel()  # component-major
+            dofs = (n * np.arange(3)[:, None] + np.flatnonzero(pinned)).ravel()  # comp.-major
             rot = 3 * n + dofs if n_rot else np.zeros(0, np.int64)
-            self._layout_cache = (free, inv_mass, dofs, rot)
-        return self._layout_cache
-
-    def _find_contacts(self, R: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The step's contacts: (C, 4) indices and keys, (C, 12) geometry, and each surface
-        contact's triangle (C, 3) and barycentric weights (C, 3)."""
-        b = self._bodies
-        g = self._ground
-        dt, mu, r = self.scene.dt, float(self.scene.material.friction), self._radius
-        stiffness = self.options.contact_stiffness
-        cap = max(64, 2 * len(self._contact_keys))
-        while True:
-            out_i = np.zeros((cap, 4), np.int64)
-            out_f = np.zeros((cap, 12))
-            out_t = np.zeros((cap, 3), np.int64)
-            out_w = np.zeros((cap, 3))
-            count = ct.find_contacts(
-                dt, self._x, self._v, self._collider, ~self._pinned, r, self._node_mass, mu,
-                b.shape, R, b.position, b.velocity, b.half, b.radius, b.bound, b.mass,
-                b.free, b.mu, g is not None, g.height if g else 0.0, g.friction if g else 0.0,
-                stiffness, out_i, out_f, cap,
+            if len(self._last_change) != len(free):  # a body was added: no guess from before
+                self._last_change = np.zeros(len(free))
+                self._counters[kernel.HAS_LAST] = 0
+            self._layout_cache = kernel.Layout(
+                free, inv_mass, dofs.astype(np.int64), rot.astype(np.int64),
+                self._last_change, self._triangles,
             )  # fmt: skip
-            if len(self._triangles) and len(b):
-                count = ct.find_surface_contacts(
-                    dt, self._x, self._v, self._triangles, ~self._pinned, r, self._node_mass,
-                    mu, b.shape, R, b.position, b.velocity, b.half, b.radius, b.bound,
-                    b.mass, b.free, b.mu, stiffness, out_i, out_f, out_t, out_w, count, cap,
-                )  # fmt: skip
-            if count <= cap:
-                return out_i[:count], out_f[:count], out_t[:count], out_w[:count]
-            cap = count
+        return self._layout_cache
 
     def set_node_forces(self, forces: np.ndarray | None) -> None:
         """External forces (N, 3) [N] on the nodes at every step until changed; None: none."""
-        if forces is None:
-            self._external = np.zeros_like(self._x)
-            self._node_force = self._node_weight.copy()
-            return
-        f = check_node_forces(forces, len(self._x))
-        self._external = f
-        self._node_force = self._node_weight + f
+        n = len(self._nodes.x)
+        self._external = np.zeros((n, 3)) if forces is None else check_node_forces(forces, n)
+        self._nodes.force[:] = self._node_weight + self._external
 
     def node_forces(self) -> np.ndarray:
         return self._external.copy()
 
     def state(self) -> State:
         if self._state_cache is None:
-            b = self._bodies
+            b, nodes = self._bodies, self._nodes
             objs = self._object_body
             self._state_cache = State(
                 time=self.time,
-                node_positions=self._x,
-                node_velocities=self._v,
-                node_pinned=self._pinned,
+                node_positions=nodes.x.copy(),  # the kernel advances its arrays in place
+                node_velocities=nodes.v.copy(),
+                node_pinned=nodes.pinned.copy(),
                 object_poses=np.concatenate([b.position[objs], b.quaternion[objs]], axis=1)
                 if objs
                 else np.zeros((0, 7)),
@@ -513,15 +387,21 @@ class MsdSimulation:
             )
         return self._state_cache
 
+    def _contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The last step's contacts: (C, 3) node, body A, body B; (C, 3) force on side A [N];
+        (C, 3) the nodes of a surface contact's triangle."""
+        mem, count = self._memory, int(self._counters[kernel.COUNT])
+        return mem.index[:count], mem.force[:count], mem.triangle[:count]
+
     def _body_contact_forces(self, bodies: list[int]) -> np.ndarray:
         """(len(bodies), 3) net contact force on each of ``bodies`` over the last step."""
         out = np.zeros((len(bodies), 3))
-        if not bodies or not len(self._contact_force):
+        index, f, _ = self._contacts()  # f: on side A
+        if not bodies or not len(f):
             return out
         where = np.full(len(self._bodies), -1)
         where[bodies] = np.arange(len(bodies))
-        a, bb = self._contact_index[:, 1], self._contact_index[:, 2]
-        f = self._contact_force  # on side A
+        a, bb = index[:, 1], index[:, 2]
         on_a = (a >= 0) & (where[np.maximum(a, 0)] >= 0)
         np.add.at(out, where[a[on_a]], f[on_a])
         on_b = (bb >= 0) & (where[np.maximum(bb, 0)] >= 0)
@@ -543,16 +423,17 @@ class MsdSimulation:
             raise ParameterError("bounciness", obj.bounciness, "must be 0 in msd (inelastic)")
         self._added.append(obj)
         self._add_body(obj, at)
-        self._state_cache = self._layout_cache = None
+        self._state_cache = None
         return len(self._object_body) - 1
 
     def set_node_pinned(self, index: int, pinned: bool) -> None:
         """Pin a node where it is (it holds still), or release it."""
         check_pin_edit(self, index, bool(pinned))
-        self._pinned = self._pinned.copy()
-        self._pinned[index] = bool(pinned)
-        self._v[index] = 0.0
-        self._state_cache = self._layout_cache = None
+        nodes = self._nodes
+        nodes.pinned[index] = bool(pinned)
+        nodes.node_free[index] = not pinned
+        nodes.v[index] = 0.0
+        self._state_cache = self._layout_cache = self._args = None
 
     def move_pinned_node(
         self, index: int, position: np.ndarray | tuple[float, float, float]
@@ -560,7 +441,7 @@ class MsdSimulation:
         """Drag a pinned node: it reaches ``position`` over the next step."""
         check_pin_edit(self, index)
         p = check_point("position", position)
-        self._pin_velocity[index] = (p - self._x[index]) / self.scene.dt
+        self._nodes.pin_velocity[index] = (p - self._nodes.x[index]) / self.scene.dt
 
     def add_kinematic_box(
         self,
@@ -575,7 +456,7 @@ class MsdSimulation:
         at, q = check_point("position", position), check_quaternion(quaternion)
         b = self._bodies.add(ct.BOX, h, 0.0, 1.0, np.ones(3), friction, False, at, q)
         self._pad_body.append(b)
-        self._layout_cache = None
+        self._args = self._layout_cache = None
         return len(self._pad_body) - 1
 
     def set_kinematic_target(
@@ -587,8 +468,9 @@ class MsdSimulation:
         """Where kinematic box ``index`` will be after the next step (it moves there with the
         implied velocity, so contacts see a moving pad, not a teleport)."""
         check_index("kinematic box", index, len(self._pad_body))
-        target = (check_point("position", position), check_quaternion(quaternion))
-        self._bodies.target[self._pad_body[index]] = target
+        p, q = check_point("position", position), check_quaternion(quaternion)
+        b, body = self._bodies, self._pad_body[index]
+        b.target_position[body], b.target_quaternion[body], b.target_on[body] = p, q, True
 
     def kinematic_poses(self) -> np.ndarray:
         """(P, 7) poses of the kinematic boxes: position then quaternion (w, x, y, z)."""
@@ -602,11 +484,12 @@ class MsdSimulation:
         each one touched (pushing on it) in that step."""
         forces = self._body_contact_forces(self._pad_body)
         touched: list[set[int]] = [set() for _ in self._pad_body]
-        if len(self._contact_force):
-            pushing = np.abs(self._contact_force).sum(axis=1) > 0
-            node, tri = self._contact_index[:, 0], self._contact_triangle
+        index, force, tri = self._contacts()
+        if len(force):
+            pushing = np.abs(force).sum(axis=1) > 0
+            node = index[:, 0]
             for p, body in enumerate(self._pad_body):
-                mine = pushing & (self._contact_index[:, 2] == body)
+                mine = pushing & (index[:, 2] == body)
                 touched[p] = set(node[mine & (node >= 0)].tolist())
                 touched[p].update(tri[mine & (node == sv.TRIANGLE)].ravel().tolist())
         return forces, touched

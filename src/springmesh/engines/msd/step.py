@@ -1,0 +1,435 @@
+"""msd's whole step, compiled: ``advance`` runs n backward-Euler steps in one call.
+
+Everything a step does happens here, in compiled code with the GIL released: the kinematic
+bodies' velocities, the strain-dependent coefficients, finding the contacts and carrying
+friction's memory over, the step's problem (``problem``), the solve (solver.solve_step), the
+contacts' slip and forces, advancing positions and orientations, and tearing. Python only
+builds the arrays (simulation.py) and reads them back.
+
+The arrays that cross the boundary are named tuples, each a group that changes together:
+
+- ``Model``: what the scene and the options fix (masses, links, laws, contact settings);
+  the link coefficients are edited in place (strain-dependent links, tearing).
+- ``Nodes``: the nodes' state (positions, velocities, orientations, pins, forces, broken
+  links).
+- ``Bodies``: rigid and kinematic bodies (shapes, poses, velocities, kinematic targets).
+- ``Layout``: which unknowns are free, their inverse masses, the pinned unknowns, the last
+  step's velocity change (the first guess), the surface triangles.
+- ``Memory``: the contacts of the last step (friction's memory, the reports) and the arrays
+  the next step's contacts are found into, all of one capacity.
+
+``counters`` (int64): contacts in memory, whether ``last_change`` holds a step, the capacity a
+step needed (0: it had room), whether a link tore where the surface must open. ``stats``
+(float64): the solver's last step (Newton, CG, converged, residual). ``totals`` (float64):
+the diagnostics summed over the steps (see TOTALS).
+
+Why compiled as a whole: on small scenes the Python and numpy glue between the kernels
+(about 0.3 ms a step) cost more than the physics (docs/msd.md, "The whole step compiled").
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+
+from springmesh.engines.msd import contacts as ct
+from springmesh.engines.msd import solver as sv
+from springmesh.links import drive_1, range_spring_1, soft_limit_1, strain_1, strain_coefficients_1
+
+Model = namedtuple(
+    "Model",
+    [
+        "h", "gravity", "n_rot", "node_mass", "node_drag", "node_inertia",
+        "node_angular_drag", "radius", "node_mu", "collider", "springs", "joints",
+        # the links' laws beyond the step: strain-dependent coefficients and tearing
+        "law", "rest", "k0", "c0", "alpha", "beta", "break_strain", "break_force",
+        "limit_factor", "link_index",
+        "ground", "ground_z", "ground_mu",
+        # options
+        "stiffness", "penetration", "load_stiffening", "tol", "rtol", "max_newton", "max_cg",
+    ],
+)  # fmt: skip
+Nodes = namedtuple(
+    "Nodes", ["x", "v", "q", "w", "pinned", "node_free", "pin_velocity", "force", "broken"]
+)
+Bodies = namedtuple(
+    "Bodies",
+    [
+        "shape", "half", "radius", "mass", "inertia", "mu", "free", "position", "quaternion",
+        "velocity", "bound", "target_on", "target_position", "target_quaternion", "last_turn",
+    ],
+)  # fmt: skip
+Layout = namedtuple(
+    "Layout", ["free", "inv_mass", "pinned_dofs", "pinned_rot_dofs", "last_change", "triangles"]
+)
+Memory = namedtuple(
+    "Memory",
+    ["keys", "slip", "lam", "index", "force", "triangle",
+     "found_i", "found_f", "found_t", "found_w"],
+)  # fmt: skip
+
+# the link laws of Model.law
+AXIAL, UNITY, CONFIGURABLE = 0, 1, 2
+# counters
+COUNT, HAS_LAST, NEEDED, TORE = 0, 1, 2, 3
+N_COUNTERS = 4
+# totals
+STEPS, NEWTON, CG, UNCONVERGED, WORST, DEEPEST, CONTACTS = range(7)
+N_TOTALS = 7
+
+
+def memory(cap: int, old: Memory | None = None, count: int = 0) -> Memory:
+    """Contact arrays of capacity ``cap``, the first ``count`` of ``old``'s kept."""
+    new = Memory(
+        np.zeros(cap, np.int64), np.zeros((cap, 3)), np.zeros(cap), np.zeros((cap, 3), np.int64),
+        np.zeros((cap, 3)), np.zeros((cap, 3), np.int64), np.zeros((cap, 4), np.int64),
+        np.zeros((cap, 12)), np.zeros((cap, 3), np.int64), np.zeros((cap, 3)),
+    )  # fmt: skip
+    if old is not None:
+        for a, b in zip(new[:6], old[:6], strict=True):
+            a[:count] = b[:count]
+    return new
+
+
+@sv.njit
+def _kinematic_velocities(h, bodies):
+    """A kinematic body's velocity over this step: to its target (else it holds still)."""
+    for b in range(bodies.mass.shape[0]):
+        if bodies.free[b]:
+            continue
+        for k in range(6):
+            bodies.velocity[b, k] = 0.0
+        if not bodies.target_on[b]:
+            continue
+        for k in range(3):
+            bodies.velocity[b, k] = (bodies.target_position[b, k] - bodies.position[b, k]) / h
+        # the turn q_target q^-1 as a rotation vector, the angle in [0, pi]
+        t, q = bodies.target_quaternion, bodies.quaternion
+        tw, tx, ty, tz = t[b, 0], t[b, 1], t[b, 2], t[b, 3]
+        qw, qx, qy, qz = q[b, 0], -q[b, 1], -q[b, 2], -q[b, 3]
+        rw = tw * qw - tx * qx - ty * qy - tz * qz
+        rx = tw * qx + tx * qw + ty * qz - tz * qy
+        ry = tw * qy - tx * qz + ty * qw + tz * qx
+        rz = tw * qz + tx * qy - ty * qx + tz * qw
+        if rw < 0.0:
+            rw, rx, ry, rz = -rw, -rx, -ry, -rz
+        s = math.sqrt(rx * rx + ry * ry + rz * rz)
+        f = 2.0 * math.atan2(s, rw) / s if s > 1e-12 else 2.0
+        bodies.velocity[b, 3] = f * rx / h
+        bodies.velocity[b, 4] = f * ry / h
+        bodies.velocity[b, 5] = f * rz / h
+
+
+@sv.njit
+def _link_variable(model, nodes, li):
+    """The variable of link li's law (the order the solver's arrays have): w = x_b - x_a -
+    offset for Spring Joints, the anchor error e = R_b^T (x_a - x_b) - d0 for Configurable
+    Joints."""
+    x = nodes.x
+    if model.law == CONFIGURABLE:
+        j = model.joints
+        a, b = j[0][li], j[1][li]
+        rx, ry, rz = x[a, 0] - x[b, 0], x[a, 1] - x[b, 1], x[a, 2] - x[b, 2]
+        if model.n_rot > 0:  # into the parent's frame: R_b^T r
+            q = nodes.q  # R_b^T r = r turned by q_b^-1
+            w, qx, qy, qz = q[b, 0], -q[b, 1], -q[b, 2], -q[b, 3]
+            tx = 2.0 * (qy * rz - qz * ry)
+            ty = 2.0 * (qz * rx - qx * rz)
+            tz = 2.0 * (qx * ry - qy * rx)
+            rx, ry, rz = (
+                rx + w * tx + (qy * tz - qz * ty),
+                ry + w * ty + (qz * tx - qx * tz),
+                rz + w * tz + (qx * ty - qy * tx),
+            )
+        return rx - j[2][0, li], ry - j[2][1, li], rz - j[2][2, li]
+    s = model.springs
+    a, b = s[0][li], s[1][li]
+    return (
+        x[b, 0] - x[a, 0] - s[2][0, li],
+        x[b, 1] - x[a, 1] - s[2][1, li],
+        x[b, 2] - x[a, 2] - s[2][2, li],
+    )
+
+
+@sv.njit
+def _set_coefficients(model, li, k, c):
+    if model.law == CONFIGURABLE:
+        j = model.joints
+        j[3][li], j[4][li] = k, c
+        j[8][li], j[9][li] = model.limit_factor * k, model.limit_factor * c
+    else:
+        model.springs[5][li], model.springs[6][li] = k, c
+
+
+@sv.njit
+def _update_coefficients(model, nodes):
+    """k = k0 + (strain alpha)^2, c = c0 + (strain beta)^2 at the start of the step (a broken
+    link's k0 and c0 are 0 and stay so)."""
+    for li in range(model.link_index.shape[0]):
+        if nodes.broken[model.link_index[li]]:
+            continue
+        wx, wy, wz = _link_variable(model, nodes, li)
+        s = strain_1(wx, wy, wz, model.rest[li], model.law == AXIAL)
+        k, c = strain_coefficients_1(model.k0[li], model.c0[li], s, model.alpha, model.beta)
+        _set_coefficients(model, li, k, c)
+
+
+@sv.njit
+def _tear(model, nodes, layout, counters):
+    """Break, for good, the links that passed the material's strain or static force (its
+    spring's, at the base stiffness)."""
+    torn = False
+    for li in range(model.link_index.shape[0]):
+        t = model.link_index[li]
+        if nodes.broken[t]:
+            continue
+        wx, wy, wz = _link_variable(model, nodes, li)
+        strain = strain_1(wx, wy, wz, model.rest[li], model.law == AXIAL)
+        k0 = model.k0[li]
+        if model.law == CONFIGURABLE:
+            _, fx, fy, fz = drive_1(wx, wy, wz, k0)
+            lim = soft_limit_1(wx, wy, wz, model.joints[7][li], model.limit_factor * k0)
+            fx, fy, fz = fx + lim[1], fy + lim[2], fz + lim[3]
+        else:
+            s = model.springs
+            r = range_spring_1(wx, wy, wz, s[3][li], s[4][li], k0)
+            fx, fy, fz = r[1], r[2], r[3]
+        force = math.sqrt(fx * fx + fy * fy + fz * fz)
+        if strain > model.break_strain or force > model.break_force:
+            nodes.broken[t] = True
+            model.k0[li] = model.c0[li] = 0.0
+            _set_coefficients(model, li, 0.0, 0.0)
+            if model.law == CONFIGURABLE:
+                model.joints[5][li] = model.joints[6][li] = 0.0
+            torn = True
+    if torn and layout.triangles.shape[0] > 0:
+        counters[TORE] = 1  # the surface opens: Python takes the torn links' triangles out
+
+
+@sv.njit
+def _find(model, nodes, bodies, layout, mem, R):
+    """The step's contacts into mem.found_*; returns how many (written up to the capacity)."""
+    cap = mem.found_i.shape[0]
+    b = bodies
+    count = ct.find_contacts(
+        model.h, nodes.x, nodes.v, model.collider, nodes.node_free, model.radius,
+        model.node_mass, model.node_mu, b.shape, R, b.position, b.velocity, b.half, b.radius,
+        b.bound, b.mass, b.free, b.mu, model.ground, model.ground_z, model.ground_mu,
+        model.stiffness, mem.found_i, mem.found_f, cap,
+    )  # fmt: skip
+    if layout.triangles.shape[0] > 0 and b.mass.shape[0] > 0:
+        count = ct.find_surface_contacts(
+            model.h, nodes.x, nodes.v, layout.triangles, nodes.node_free, model.radius,
+            model.node_mass, model.node_mu, b.shape, R, b.position, b.velocity, b.half,
+            b.radius, b.bound, b.mass, b.free, b.mu, model.stiffness, mem.found_i,
+            mem.found_f, mem.found_t, mem.found_w, count, cap,
+        )  # fmt: skip
+    return count
+
+
+@sv.njit
+def _begin(model, nodes, bodies, layout, mem):
+    """The start of a step, up to the contacts: returns (body rotations, contact count)."""
+    nb = bodies.mass.shape[0]
+    R = np.empty((nb, 3, 3))
+    sv.quat_matrices(bodies.quaternion, R)
+    _kinematic_velocities(model.h, bodies)
+    if model.alpha > 0.0 or model.beta > 0.0:
+        _update_coefficients(model, nodes)
+    return R, _find(model, nodes, bodies, layout, mem, R)
+
+
+@sv.njit
+def _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count):
+    """The arguments of solver.solve_step for this step (the problem as the solver sees it)."""
+    h, n_rot = model.h, model.n_rot
+    n, nb = nodes.x.shape[0], bodies.mass.shape[0]
+    C = count
+    fi, ff = mem.found_i, mem.found_f
+    c_node, c_body_a, c_body_b = fi[:C, 0].copy(), fi[:C, 1].copy(), fi[:C, 2].copy()
+    keys = fi[:C, 3].copy()
+    c_arm_a, c_arm_b, c_normal = ff[:C, 0:3].copy(), ff[:C, 3:6].copy(), ff[:C, 6:9].copy()
+    c_gap, c_kappa, c_mu = ff[:C, 9].copy(), ff[:C, 10].copy(), ff[:C, 11].copy()
+    c_tri, c_bary = mem.found_t[:C].copy(), mem.found_w[:C].copy()
+    # Friction's memory: the last step's contacts, matched by key.
+    slip, lam = np.zeros((C, 3)), np.zeros(C)
+    P = counters[COUNT]
+    order = np.argsort(mem.keys[:P], kind="mergesort")
+    ct.carry_contacts(
+        keys, c_normal, mem.keys[:P][order], mem.slip[:P][order], mem.lam[:P][order],
+        mem.index[:P, 2][order], bodies.last_turn, slip, lam,
+    )  # fmt: skip
+    # With contact_penetration a node's contact stiffens with its load: the last step's
+    # normal force over that fraction of the node radius, so that a heavy load does not sink
+    # into the spheres while a light one keeps a soft contact, which Newton converges on
+    # fast; between contact_stiffness and load_stiffening times it (without the cap, a pad
+    # that closes to a fixed width would raise the force and the stiffness for ever).
+    if model.penetration > 0.0:
+        scale = 1.0 / (model.penetration * model.radius)
+        for c in range(C):
+            if c_node[c] != sv.WORLD:  # side A a node or a surface triangle, not a body
+                base = c_kappa[c]
+                c_kappa[c] = min(max(lam[c] * scale, base), model.load_stiffening * base)
+    contacts = (
+        c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap, c_kappa, c_mu, slip,
+        lam, c_tri, c_bary,
+    )  # fmt: skip
+    # Node rotations at the start of the step (component-major), each joint's relative one.
+    Rc = np.zeros((3, 3, n_rot))
+    if n_rot > 0:
+        Rn = np.empty((n_rot, 3, 3))
+        sv.quat_matrices(nodes.q, Rn)
+        j = model.joints
+        sv.relative_rotations(nodes.q, j[0], j[1], Rn, j[10])
+        for r in range(3):
+            for c in range(3):
+                for i in range(n_rot):
+                    Rc[r, c, i] = Rn[i, r, c]
+    step_nodes = (
+        h, n_rot, model.node_mass, model.node_drag, model.node_inertia,
+        model.node_angular_drag, nodes.x.T.copy(), nodes.force.T.copy(), Rc,
+    )  # fmt: skip
+    body_mass, body_force = np.zeros((nb, 6, 6)), np.zeros((nb, 6))
+    for b in range(nb):
+        m = bodies.mass[b]
+        for r in range(3):
+            body_mass[b, r, r] = m
+            for c in range(3):  # R diag(I) R^T
+                s = 0.0
+                for k in range(3):
+                    s += R[b, r, k] * bodies.inertia[b, k] * R[b, c, k]
+                body_mass[b, 3 + r, 3 + c] = s
+        body_force[b, 2] = -model.gravity * m
+    # Unknowns: node velocities, node angular velocities, body velocities.
+    rot_off, body_off = 3 * n, 3 * n + 3 * n_rot
+    nu = body_off + 6 * nb
+    u0 = np.empty(nu)
+    for d in range(3):
+        for i in range(n):
+            u0[d * n + i] = nodes.v[i, d]
+        for i in range(n_rot):
+            u0[rot_off + d * n_rot + i] = nodes.w[i, d]
+    for b in range(nb):
+        for k in range(6):
+            u0[body_off + 6 * b + k] = bodies.velocity[b, k]
+    for j in layout.pinned_dofs:
+        u0[j] = nodes.pin_velocity[j % n, j // n]
+    for j in layout.pinned_rot_dofs:
+        u0[j] = 0.0
+    u = u0.copy()
+    last = layout.last_change
+    if counters[HAS_LAST] and last.shape[0] == nu:
+        # The first guess: the last step's velocity change again (the motion is smooth where
+        # it is damped; a guess never changes the answer, only the work).
+        for j in range(nu):
+            if layout.free[j]:
+                u[j] += last[j]
+    wl = work[0]
+    step_work = (
+        wl[0], wl[1], wl[2], wl[3], wl[4], wl[5], wl[6], wl[7], np.zeros((C, 6)),
+        np.zeros((C, 3)), work[1], work[2],
+    )  # fmt: skip
+    settings = (
+        model.tol, model.rtol, model.max_newton, model.max_cg,
+        int(stats[0]),  # the last step's Newton iterations (solve_step's first forcing)
+    )  # fmt: skip
+    return (
+        u, u0, layout.free, layout.inv_mass, step_nodes, model.springs, model.joints,
+        (body_mass, body_force), contacts, step_work, settings, stats,
+    )  # fmt: skip
+
+
+@sv.njit
+def _finish(model, nodes, bodies, layout, mem, counters, totals, args):
+    """After the solve: the contacts' slip and forces into memory, the diagnostics, and the
+    state advanced by the step's velocities."""
+    u, u0 = args[0], args[1]
+    contacts, step_work, stats = args[8], args[9], args[11]
+    h, n_rot = model.h, model.n_rot
+    n, nb = nodes.x.shape[0], bodies.mass.shape[0]
+    rot_off, body_off = 3 * n, 3 * n + 3 * n_rot
+    deepest = ct.finish_contacts(u, n, h, body_off, rot_off if n_rot else -1, contacts)
+    C = contacts[0].shape[0]
+    totals[STEPS] += 1
+    totals[NEWTON] += stats[0]
+    totals[CG] += stats[1]
+    totals[UNCONVERGED] += 1.0 if stats[2] == 0.0 else 0.0
+    totals[WORST] = max(totals[WORST], stats[3])
+    totals[DEEPEST] = max(totals[DEEPEST], deepest)
+    totals[CONTACTS] = C
+    fi = mem.found_i
+    for c in range(C):
+        mem.keys[c] = fi[c, 3]
+        mem.lam[c] = contacts[10][c]
+        for k in range(3):
+            mem.slip[c, k] = contacts[9][c, k]
+            mem.index[c, k] = fi[c, k]
+            mem.force[c, k] = step_work[9][c, k]
+            mem.triangle[c, k] = contacts[11][c, k]
+    counters[COUNT] = C
+    # Advance.
+    last = layout.last_change
+    if last.shape[0] == u.shape[0]:
+        for j in range(u.shape[0]):
+            last[j] = u[j] - u0[j]
+        counters[HAS_LAST] = 1
+    for d in range(3):
+        for i in range(n):
+            nodes.v[i, d] = u[d * n + i]
+            nodes.x[i, d] += h * nodes.v[i, d]
+            nodes.pin_velocity[i, d] = 0.0
+        for i in range(n_rot):
+            nodes.w[i, d] = u[rot_off + d * n_rot + i]
+    if n_rot > 0:
+        sv.integrate_rotations(nodes.q, nodes.w, h)
+    if nb > 0:
+        for b in range(nb):
+            for k in range(6):
+                bodies.velocity[b, k] = u[body_off + 6 * b + k]
+            for k in range(3):
+                bodies.last_turn[b, k] = h * bodies.velocity[b, 3 + k]
+                bodies.position[b, k] += h * bodies.velocity[b, k]
+        sv.integrate_rotations(bodies.quaternion, bodies.velocity[:, 3:], h)
+        for b in range(nb):
+            if bodies.target_on[b]:
+                bodies.position[b] = bodies.target_position[b]
+                bodies.quaternion[b] = bodies.target_quaternion[b]
+                bodies.target_on[b] = False
+    if model.break_strain < np.inf or model.break_force < np.inf:
+        _tear(model, nodes, layout, counters)
+
+
+@sv.njit
+def advance(steps, model, nodes, bodies, layout, mem, counters, work, stats, totals):
+    """Up to ``steps`` steps; returns how many were made. It stops early where Python must act:
+    a step found more contacts than ``mem`` holds (``counters[NEEDED]``: the capacity it
+    needs; the step is made again with room), or a link tore and the surface must open
+    (``counters[TORE]``)."""
+    counters[NEEDED] = counters[TORE] = 0
+    for s in range(steps):
+        R, count = _begin(model, nodes, bodies, layout, mem)
+        if count > mem.found_i.shape[0]:
+            counters[NEEDED] = count
+            return s
+        args = _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
+        sv.solve_step(*args)
+        _finish(model, nodes, bodies, layout, mem, counters, totals, args)
+        if counters[TORE]:
+            return s + 1
+    return steps
+
+
+@sv.njit
+def contacts_needed(model, nodes, bodies, layout, mem):
+    """How many contacts the next step will have (``problem`` needs room for them)."""
+    return _begin(model, nodes, bodies, layout, mem)[1]
+
+
+@sv.njit
+def problem(model, nodes, bodies, layout, mem, counters, work, stats):
+    """The next step's problem without making the step, where ``mem`` has room for its
+    contacts (``contacts_needed``); tests check the solver's derivatives on it."""
+    R, count = _begin(model, nodes, bodies, layout, mem)
+    return _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
