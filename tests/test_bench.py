@@ -51,3 +51,25 @@ def test_bad_input_is_one_line_and_exit_2(capsys, args, needle):
 def test_no_engine_is_refused():
     with pytest.raises(ParameterError, match="engines"):
         bench.run("grids", [], steps=1, cells=[2])
+
+
+def test_an_engine_is_timed_in_its_variants_side_by_side():
+    variants = [("msd", {}), ("msd", {"tolerance": 1e-4})]
+    rows = bench.run("grids", steps=2, cells=[3], variants=variants)
+    assert [r["engine"] for r in rows[:2]] == ["msd", "msd:tolerance=0.0001"]
+    assert rows[0]["ratio"] == 1.0 and rows[1]["ratio"] > 0
+
+
+def test_the_batch_workload_counts_node_steps_on_one_and_two_cores():
+    rows = bench.run("batch", ["msd"], steps=2, cells=[3])
+    cores = 2 if len(bench._cpus()) >= 2 else 1
+    assert [r["case"] for r in rows] == ["3 scenes, 1 core", "3 scenes, 2 cores"][:cores]
+    for r in rows:
+        assert r["node-steps/s"] == pytest.approx(r["steps/s"] * 441)  # 21 x 21 nodes
+
+
+def test_bench_variants_on_the_command_line(capsys):
+    args = ["bench", "--workload", "grids", "--cells", "3", "--steps", "2", "--all-cores"]
+    assert main([*args, "--engine", "msd", "--engine", "msd:rtol=0.001", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["engine"] for r in out["rows"]][:2] == ["msd", "msd:rtol=0.001"]

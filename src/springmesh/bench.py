@@ -15,6 +15,13 @@ Workloads (each times ``steps`` steps after a warm-up):
   cube of edge 4 m, after 20 warm-up steps in which the cube lands; with the build time.
 - ``scale``: C x C cells (1000: about a million nodes), axial springs, no load, gravity on
   the nodes; build time, and the process's peak memory per link.
+- ``batch``: N independent scenes of 20 x 20 cells (Unity's Spring Joints, a 1 kg cube of
+  edge 2 m on 10 x 10 m) stepped together (``springmesh.batch.Batch``) on 1 and 2 cores, N =
+  1, 16 and 256 (``cells``: other N); aggregate node-steps/s, the figure learning users
+  batch for. Pinned to the cores it names, whatever ``--all-cores`` says.
+
+An engine may be timed in several variants (``variants``: name and options), PhysX's
+``spring_joint=d6`` beside its default for instance.
 """
 
 from __future__ import annotations
@@ -32,8 +39,8 @@ from springmesh.material import Material
 from springmesh.scene import Box, Scene
 from springmesh.topology import grid
 
-WORKLOADS = ("paper", "fig4", "grids", "scale")
-DEFAULT_CELLS = {"grids": (10, 20, 50), "scale": (100,)}
+WORKLOADS = ("paper", "fig4", "grids", "scale", "batch")
+DEFAULT_CELLS = {"grids": (10, 20, 50), "scale": (100,), "batch": (1, 16, 256)}
 
 
 def _timed(sim: engines.Simulation, warmup: int, steps: int) -> float:
@@ -91,6 +98,35 @@ def scale(cells: int, steps: int, engine: str, options: Mapping[str, Any]) -> di
     }  # fmt: skip
 
 
+def batch(
+    scenes: int, cores: int, steps: int, engine: str, options: Mapping[str, Any]
+) -> dict[str, Any]:
+    from springmesh.batch import Batch
+
+    top = grid((20, 20), size=(10, 10))
+    mat = Material(joint="spring", spring_model="unity")
+    scene = Scene(top, mat, (Box(edge=2, mass=1),))
+    # Affinity is a thread's own and inherited: set before the batch makes its threads.
+    allowed = _cpus() if hasattr(os, "sched_setaffinity") else []
+    if allowed:
+        os.sched_setaffinity(0, set(allowed[:cores]))
+    try:
+        with Batch([scene] * scenes, engine, options, workers=cores) as b:
+            b.step(20)  # the cube lands
+            t0 = time.perf_counter()
+            b.step(steps)
+            wall = time.perf_counter() - t0
+    finally:
+        if allowed:
+            os.sched_setaffinity(0, set(allowed))
+    node_steps = scenes * top.n_nodes * steps / wall
+    return {"steps/s": scenes * steps / wall, "node-steps/s": node_steps}
+
+
+def _cpus() -> list[int]:
+    return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
+
+
 def one_core() -> int | None:
     """Pin this process to one CPU (engines compared on one core); the CPU, or None where
     the platform cannot."""
@@ -108,20 +144,29 @@ def run(
     cells: Sequence[int] | None = None,
     options: Mapping[str, Mapping[str, Any]] | None = None,
     on_row: Callable[[dict[str, Any]], None] | None = None,
+    variants: Sequence[tuple[str, Mapping[str, Any]]] | None = None,
 ) -> list[dict[str, Any]]:
     """Time ``workload`` on each engine in turn; one row per case and engine, with the
     ratio of its steps/s to the first engine's on the same case. Engines whose package is
-    missing are left out (named in a row's ``note``)."""
+    missing are left out (named in a row's ``note``). ``variants`` (name, options) time an
+    engine in several settings instead of ``engine_names``; ``options`` (per engine name)
+    go to every variant of that engine, under the variant's own."""
     check_choice("workload", workload, WORKLOADS)
     check_int("steps", steps, 1)
-    names = list(engines.ENGINES if engine_names is None else engine_names)
-    if not names:
-        raise ParameterError("engines", names, "must name at least one engine")
-    for name in names:
+    if variants is None:
+        names = list(engines.ENGINES if engine_names is None else engine_names)
+        variants = [(e, {}) for e in names]
+    if not variants:
+        raise ParameterError("engines", [], "must name at least one engine")
+    for name, _ in variants:
         check_choice("engine", name, engines.ENGINES)
-    opts = {e: engines.make_options(e, (options or {}).get(e)).to_dict() for e in names}
+    runs = []
+    for name, own in variants:
+        opts = engines.make_options(name, {**(options or {}).get(name, {}), **own}).to_dict()
+        label = name + "".join(f":{k}={v}" for k, v in own.items())
+        runs.append((label, name, opts))
     for e in options or {}:
-        if e not in names:
+        if e not in {name for name, _ in variants}:
             raise ParameterError("engine option", e, "names an engine that is not benchmarked")
     sizes = list(cells or DEFAULT_CELLS.get(workload, ()))
     for c in sizes:
@@ -132,19 +177,23 @@ def run(
     elif workload == "grids":
         cases = [(f"{c}x{c} {j}", (c, j)) for c in sizes for j in ("spring", "configurable")]
         fn = grids
+    elif workload == "batch":
+        cores = [c for c in (1, 2) if c <= len(_cpus())]
+        cases = [(f"{n} scenes, {c} core{'s' * (c > 1)}", (n, c)) for n in sizes for c in cores]
+        fn = batch
     else:
         cases = [(f"{c}x{c}", (c,)) for c in sizes]
         fn = scale
     rows = []
     for label, args in cases:
         base = None
-        for e in names:
+        for tag, e, opts in runs:
             if not engines.available(e):
-                row = {"case": label, "engine": e, "note": "package not installed"}
+                row = {"case": label, "engine": tag, "note": "package not installed"}
             else:
-                r = fn(*args, steps, e, opts[e])
+                r = fn(*args, steps, e, opts)
                 base = base or r["steps/s"]
-                row = {"case": label, "engine": e, **r, "ratio": round(r["steps/s"] / base, 3)}
+                row = {"case": label, "engine": tag, **r, "ratio": round(r["steps/s"] / base, 3)}
             rows.append(row)
             if on_row is not None:
                 on_row(row)

@@ -393,3 +393,22 @@ def test_contact_penetration_is_off_by_default_and_checked_by_name():
     assert Options().contact_penetration is None
     with pytest.raises(ParameterError, match="contact_penetration"):
         Options(contact_penetration=0.0)
+
+
+def test_the_first_compilation_is_said_in_one_line(monkeypatch, capsys):
+    import json
+
+    import springmesh.engines.msd as msd
+    from springmesh.cli import main
+
+    monkeypatch.setattr(msd, "kernels_ready", lambda: False)
+    args = ["simulate", "grid", "--cells", "2", "2", "--engine", "msd", "--max-time", "0.05"]
+    assert main([*args, "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["engine"] == "msd"
+    assert err.strip().splitlines() == [
+        "springmesh: note: msd: compiling its kernels for the first time (about a minute; "
+        "cached afterwards)"
+    ]
+    monkeypatch.undo()
+    assert msd.kernels_ready() is True  # compiled in this process by now

@@ -4,6 +4,7 @@ One module per group of commands; the options that several commands share are de
 in ``options``.
 """
 
+import logging
 import sys
 import warnings
 
@@ -30,9 +31,24 @@ def _register() -> None:
 _register()
 
 
+class _Note(logging.Handler):
+    """springmesh's notes (a first compilation, say) as one line on stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        typer.echo(f"springmesh: note: {record.getMessage()}", err=True)
+
+
+def _notes() -> None:
+    log = logging.getLogger("springmesh")
+    if not any(isinstance(h, _Note) for h in log.handlers):
+        log.addHandler(_Note(logging.INFO))
+        log.setLevel(logging.INFO)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
     args = sys.argv[1:] if argv is None else list(argv)
+    _notes()
     try:
         # numpy's floating-point warnings are not the user's concern: what goes wrong numerically
         # is caught and said by springmesh itself (guards, diagnostics), in one line.

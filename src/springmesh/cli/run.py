@@ -200,14 +200,20 @@ def engines(as_json: JsonOut = False) -> None:
 
 def bench(
     workload: Annotated[
-        str, typer.Option(help="Workload: paper, fig4, grids or scale (docs/benchmarks.md).")
+        str,
+        typer.Option(help="Workload: paper, fig4, grids, scale or batch (docs/benchmarks.md)."),
     ] = "paper",
     engine: Annotated[
-        list[str] | None, typer.Option(help="An engine to time (repeat; default: every one).")
+        list[str] | None,
+        typer.Option(
+            help="An engine to time, NAME or NAME:KEY=VALUE,... for a variant (repeat; "
+            "default: every engine)."
+        ),
     ] = None,
     steps: Annotated[int, typer.Option(help="Steps timed per case.")] = 100,
     cells: Annotated[
-        list[int] | None, typer.Option(help="grids, scale: cells per side (repeat).")
+        list[int] | None,
+        typer.Option(help="grids, scale: cells per side; batch: scenes (repeat)."),
     ] = None,
     engine_option: Annotated[
         list[str] | None, typer.Option(help="ENGINE:KEY=VALUE, an engine's option (repeat).")
@@ -220,11 +226,19 @@ def bench(
     """Time the engines on one workload in the same run: steps/s and the ratio to the first
     engine (compare ratios within one run: the machine's speed varies between runs)."""
     from springmesh import bench as b
-    from springmesh.cli.options import parse_engine_assignments
+    from springmesh.cli.options import parse_assignments, parse_engine_assignments
 
     options = parse_engine_assignments("--engine-option", engine_option or [])
-    cpu = None if all_cores else b.one_core()
-    rows = b.run(workload, engine, steps, cells, options)
+    variants = None
+    if engine:
+        variants = []
+        for item in engine:
+            name, _, rest = item.partition(":")
+            own = parse_assignments("--engine", rest.split(",")) if rest else {}
+            variants.append((name, own))
+    # the batch workload sets its own cores (1 and 2)
+    cpu = None if all_cores or workload == "batch" else b.one_core()
+    rows = b.run(workload, None, steps, cells, options, variants=variants)
     if as_json:
         emit({"workload": workload, "cpu": cpu, "rows": rows}, True)
         return

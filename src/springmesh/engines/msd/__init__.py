@@ -8,6 +8,7 @@ and ``create``. The method and its measurements: docs/engine.md.
 from __future__ import annotations
 
 import dataclasses
+import logging
 
 from springmesh.engines.protocol import EngineOptions, bouncing_part, distribution_version
 from springmesh.errors import UnsupportedSceneError, check_bool, check_int, check_positive
@@ -92,7 +93,20 @@ def check_scene(scene: Scene, options: Options) -> None:
         raise UnsupportedSceneError(f"msd's contacts are inelastic: bounciness of {what} must be 0")
 
 
+def kernels_ready() -> bool | None:
+    """Whether msd's compiled step is loaded in this process or in numba's cache for these
+    sources (None: numba's cache cannot be asked). Where it is not, the first step compiles
+    the kernels: about a minute on the development machine (docs/msd.md)."""
+    from springmesh.engines.msd import step
+
+    return True if step.advance.signatures else step.cached()
+
+
 def create(scene: Scene, options: Options):
     from springmesh.engines.msd.simulation import MsdSimulation
 
+    if kernels_ready() is False:
+        logging.getLogger("springmesh").info(
+            "msd: compiling its kernels for the first time (about a minute; cached afterwards)"
+        )
     return MsdSimulation(scene, options)

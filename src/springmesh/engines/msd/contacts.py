@@ -35,7 +35,7 @@ SURFACE_POINTS = 21  # per surface triangle and body: a box's 8 corners and 12 e
 # or a sphere's nearest point (the last)
 
 
-@njit(cache=True)
+@njit
 def _point_vs_box(px, py, pz, R, X, half, b):
     """Closest approach of point p to box b: (normal out of the box, distance (< 0 inside),
     the box's surface point relative to its centre, world frame)."""
@@ -64,7 +64,7 @@ def _point_vs_box(px, py, pz, R, X, half, b):
     return nx, ny, nz, dist, ax, ay, az
 
 
-@njit(cache=True)
+@njit
 def _point_vs_body(px, py, pz, shape, R, X, half, radius, b):
     """(normal, distance from the surface, surface point relative to the centre) of body b."""
     if shape[b] == BOX:
@@ -79,7 +79,7 @@ def _point_vs_body(px, py, pz, shape, R, X, half, radius, b):
     return nx, ny, nz, d - rr, rr * nx, rr * ny, rr * nz
 
 
-@njit(cache=True)
+@njit
 def _corner(R, X, half, b, c):
     sx = half[b, 0] * (1.0 if c & 1 else -1.0)
     sy = half[b, 1] * (1.0 if c & 2 else -1.0)
@@ -87,7 +87,7 @@ def _corner(R, X, half, b, c):
     return turn(R, b, sx, sy, sz)
 
 
-@njit(cache=True)
+@njit
 def find_contacts(
     h, x, v, collider, node_free, node_r, node_mass, node_mu,
     shape, R, X, V, half, radius, bound, mass, free, mu,
@@ -206,7 +206,7 @@ def find_contacts(
     return count
 
 
-@njit(cache=True)
+@njit
 def _box_point(R, X, half, b, k):
     """Point k of box b relative to its centre (world frame): corners 0-7, then the 12 edge
     midpoints (the edge along axis (k - 8) // 4, at the signs of its other two axes)."""
@@ -222,17 +222,17 @@ def _box_point(R, X, half, b, k):
     return turn(R, b, s1 * half[b, 0], s2 * half[b, 1], 0.0)
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _dist2(x, i, cx, cy, cz):
     return (x[i, 0] - cx) ** 2 + (x[i, 1] - cy) ** 2 + (x[i, 2] - cz) ** 2
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def _speed2(v, i):
     return v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2
 
 
-@njit(cache=True)
+@njit
 def find_surface_contacts(
     h, x, v, tris, node_free, node_r, node_mass, node_mu,
     shape, R, X, V, half, radius, bound, mass, free, mu, stiffness,
@@ -337,7 +337,7 @@ def find_surface_contacts(
     return count
 
 
-@njit(cache=True)
+@njit
 def carry_contacts(keys, normal, prev_keys, prev_slip, prev_lambda, prev_body, turn, slip, lam):
     """Slip and normal force of the contacts that existed in the last step (matched by key,
     prev_keys sorted); new contacts start at 0. A friction anchor is a point of the body on
@@ -360,7 +360,7 @@ def carry_contacts(keys, normal, prev_keys, prev_slip, prev_lambda, prev_body, t
             lam[c] = 0.0
 
 
-@njit(cache=True)
+@njit
 def finish_contacts(u, n, h, body_off, rot_off, contacts):
     """After the step: each contact's slip (capped where it slid: the anchor follows), its
     normal force, and the deepest penetration."""

@@ -265,6 +265,7 @@ class MsdSimulation:
             # nodes turn
             (np.zeros((3, max(ns, nj))), np.zeros((3, nt)), np.zeros((3, nt))),
             np.zeros((n_rot, 3, 3)),
+            np.zeros(max(n, ns, nj)),  # an energy per node or link, summed in a fixed order
         )  # fmt: skip
         self._args: tuple | None = None  # the kernel's arguments (see _kernel_args)
 

@@ -48,17 +48,15 @@ TRIANGLE = -2  # a contact's side A that is a point of a surface triangle (surfa
 # must not register a force from round-off in its coordinates.
 SKIN = 1e-9  # [m]
 
-# Fast math that still sees NaN and inf (the explosion guard relies on them), and numpy's
-# error model (no ZeroDivisionError checks in the inner loops): 15-25 % faster, measured.
-# Reassociation vectorises the reductions (a dot product: 5x faster); with the links in runs
-# (below) it no longer slows the matrix-vector product. The kernels release the GIL, so that
-# independent simulations step on several threads (springmesh.batch).
-FLAGS = dict(
-    cache=True,
-    nogil=True,
-    error_model="numpy",
-    fastmath={"contract", "arcp", "nsz", "afn", "reassoc"},
-)
+# numpy's error model (no ZeroDivisionError checks in the inner loops) and no fast math: with
+# LLVM free to reassociate, a process that compiled the kernels and one that loaded them from
+# numba's cache disagreed in the sixth digit after a few hundred steps; the reductions that
+# reassociation made fast (dot products, the energies) are summed in eight lanes in the
+# source's own order instead (lane_sum, dot), as fast as before (docs/msd.md, "The same
+# answer in every process"). The kernels release the GIL, so that independent simulations
+# step on several threads (springmesh.batch). They are not cached one by one: step.py's entry
+# points are, with everything they call inside (numba checks only a function's own file).
+FLAGS = dict(cache=False, nogil=True, error_model="numpy")
 
 
 class _NoAliasCompiler(_compiler.CompilerBase):
@@ -422,12 +420,12 @@ def _add_body_block(block, b, arm, ci, S, scale):
 # Run r: links l0 .. l0 + L - 1, child nodes a0 + i, parent nodes b0 + i (runs: (R, 4) uint64,
 # unsigned so that the compiled indexing needs no negative-index wrap-around and vectorises).
 @njit(inline="always")
-def _spring_run(U, X, off, lo, hi, k, c, damp_n, damp_c, spring_h, W, h, l0, L, a0, b0, first):
+def _spring_run(U, X, off, lo, hi, k, c, damp_n, damp_c, spring_h, W, E, h, l0, L, a0, b0, first):
     """The run's springs (links.range_spring_1 on w = x_b - x_a - offset at the end of the
     step) and dampers (links.axial_damper_1 along w at the start of the step, while the
-    spring acts): their energy, and h times their force on b into W (3, m); ``first``: also
-    the damper's direction and coefficient and the Hessian blocks h^2 K + h C into spring_h."""
-    energy = 0.0
+    spring acts): each link's energy into E (m,), and h times its force on b into W (3, m);
+    ``first``: also the damper's direction and coefficient and the Hessian blocks h^2 K + h C
+    into spring_h. (The energies are summed after, in a fixed order: lane_sum.)"""
     hh = h * h
     if first:
         for i in range(L):
@@ -453,7 +451,7 @@ def _spring_run(U, X, off, lo, hi, k, c, damp_n, damp_c, spring_h, W, h, l0, L, 
             spring_h[5, li] = hh * sp[9] + h * dm[8]
             rate = nx * rx + ny * ry + nz * rz
             along = cd * rate
-            energy += sp[0] + 0.5 * h * along * rate
+            E[li] = sp[0] + 0.5 * h * along * rate
             W[0, li] = h * (sp[1] + along * nx)
             W[1, li] = h * (sp[2] + along * ny)
             W[2, li] = h * (sp[3] + along * nz)
@@ -470,11 +468,10 @@ def _spring_run(U, X, off, lo, hi, k, c, damp_n, damp_c, spring_h, W, h, l0, L, 
             nx, ny, nz = damp_n[0, li], damp_n[1, li], damp_n[2, li]
             rate = nx * rx + ny * ry + nz * rz
             along = damp_c[li] * rate
-            energy += sp[0] + 0.5 * h * along * rate
+            E[li] = sp[0] + 0.5 * h * along * rate
             W[0, li] = h * (sp[1] + along * nx)
             W[1, li] = h * (sp[2] + along * ny)
             W[2, li] = h * (sp[3] + along * nz)
-    return energy
 
 
 @njit(inline="always")
@@ -621,7 +618,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     """Phi(u), its gradient into ``grad``; the contacts' blocks and forces into ``work``.
 
     ``first``: also the step's link blocks and the nodes' diagonal blocks (into ``work``),
-    at this u. Tuples (see MsdSimulation._step_once):
+    at this u. Tuples (see step._problem):
       nodes    = (h, n_rot, m, drag, inertia, angular_drag, x0 (3, n), force (3, n),
                   R (3, 3, n_rot): the node rotations, component-major)
       springs  = (a, b, offset (3, m), lo, hi, k, c, runs)
@@ -631,30 +628,37 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                   tri, bary): node TRIANGLE puts side A on triangle tri at weights bary
       work     = (damp_n (3, m), damp_c, spring_h (6, m), rho, joint_h, joint_ht,
                   diag (6, n), diag_r, contact_s, contact_f, link_w (three (3, m) scratch),
-                  diag_x (n_rot, 3, 3): a rotating node's translation-rotation block)
+                  diag_x (n_rot, 3, 3): a rotating node's translation-rotation block,
+                  E (max(n, m)): an energy per node or link, summed by lane_sum)
     """
     h, n_rot, m, drag, inertia, angular_drag, x0, force, R = nodes
     damp_n, damp_c, spring_h, rho = work[:4]
     diag, diag_r, contact_s, contact_f, diag_x = work[6], work[7], work[8], work[9], work[11]
     link_w, link_t, link_g = work[10]
+    E = work[12]  # a term's energy each: summed by lane_sum, in an order of the source's
     n = x0.shape[1]
     rot_off = 3 * n
     body_off = 3 * n + 3 * n_rot
     rot_c = rot_off if n_rot > 0 else -1  # contacts turn the nodes where they rotate
-    energy = 0.0
     # Inertia, drag and applied forces of the nodes.
-    for d in range(3):
-        for i in range(n):
+    for i in range(n):
+        e = 0.0
+        for d in range(3):
             j = d * n + i
             dv = u[j] - u0[j]
-            energy += 0.5 * m[i] * dv * dv + 0.5 * drag[i] * u[j] * u[j] - h * force[d, i] * u[j]
+            e += 0.5 * m[i] * dv * dv + 0.5 * drag[i] * u[j] * u[j] - h * force[d, i] * u[j]
             grad[j] = m[i] * dv + drag[i] * u[j] - h * force[d, i]
-    for d in range(3):
-        for i in range(n_rot):
+        E[i] = e
+    energy = lane_sum(E, n)
+    for i in range(n_rot):
+        e = 0.0
+        for d in range(3):
             j = rot_off + d * n_rot + i
             dv = u[j] - u0[j]
-            energy += 0.5 * inertia[i] * dv * dv + 0.5 * angular_drag[i] * u[j] * u[j]
+            e += 0.5 * inertia[i] * dv * dv + 0.5 * angular_drag[i] * u[j] * u[j]
             grad[j] = inertia[i] * dv + angular_drag[i] * u[j]
+        E[i] = e
+    energy += lane_sum(E, n_rot)
     if first:
         for i in range(n):
             md = m[i] + drag[i]
@@ -680,12 +684,14 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     off, lo, hi, k, c, runs = springs[2], springs[3], springs[4], springs[5], springs[6], springs[7]
     for r in range(runs.shape[0]):
         l0, L, a0, b0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3]
-        energy += _spring_run(
-            U, x0, off, lo, hi, k, c, damp_n, damp_c, spring_h, link_w, h, l0, L, a0, b0, first
-        )
+        _spring_run(
+            U, x0, off, lo, hi, k, c, damp_n, damp_c, spring_h, link_w, E, h, l0, L, a0, b0,
+            first,
+        )  # fmt: skip
         _scatter_run(G, link_w, l0, L, a0, b0, 3)
         if first:
             _add_run(diag, spring_h, l0, L, a0, b0, 6)
+    energy += lane_sum(E, springs[0].shape[0])
 
     # Configurable Joints (child a, parent b), run by run: the anchor error e = R_b^T (x_a - x_b)
     # - d0 in the parent's frame, linear drive + soft limit (links.drive_1, soft_limit_1) and
@@ -716,7 +722,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                 ad = drive_1(
                     theta0[0, li] + h * tx, theta0[1, li] + h * ty, theta0[2, li] + h * tz, ks[li]
                 )
-                energy += en + ad[0] + 0.5 * h * cs[li] * (tx * tx + ty * ty + tz * tz)
+                E[li] = en + ad[0] + 0.5 * h * cs[li] * (tx * tx + ty * ty + tz * tz)
                 link_g[0, li] = -h * (ad[1] + cs[li] * tx)  # +g' on a, -g' on b
                 link_g[1, li] = -h * (ad[2] + cs[li] * ty)
                 link_g[2, li] = -h * (ad[3] + cs[li] * tz)
@@ -732,9 +738,10 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                 dr = drive_1(lx, ly, lz, jk[li])  # the linear drive: 1/2 k |e|^2
                 lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
                 en, fx, fy, fz = _joint_force(dr, lm, qx, qy, qz, jc[li], cl[li], h)
-                energy += en
+                E[li] = en
                 link_w[0, li], link_w[1, li], link_w[2, li] = -h * fx, -h * fy, -h * fz
             _scatter_run(G, link_w, l0, L, a0, b0, 3)
+    energy += lane_sum(E, joints[0].shape[0])
 
     # Contacts: point contacts, then triangle contacts.
     c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap, c_kappa, c_mu = contacts[:9]
@@ -998,9 +1005,44 @@ def change(u, u0, free):
 
 
 @njit
+def lane_sum(a, n):
+    """a[0] + ... + a[n-1] in eight lanes, summed in a fixed order: the order is the
+    source's, not the compiler's (FLAGS has no ``reassoc``), and the independent lanes still
+    run at vector speed."""
+    m = n - n % 8
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = 0.0
+    for j in range(0, m, 8):
+        s0 += a[j]
+        s1 += a[j + 1]
+        s2 += a[j + 2]
+        s3 += a[j + 3]
+        s4 += a[j + 4]
+        s5 += a[j + 5]
+        s6 += a[j + 6]
+        s7 += a[j + 7]
+    s = ((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))
+    for j in range(m, n):
+        s += a[j]
+    return s
+
+
+@njit
 def dot(a, b):
-    s = 0.0
-    for j in range(a.shape[0]):
+    """a . b in eight lanes summed in a fixed order (as lane_sum)."""
+    n = a.shape[0]
+    m = n - n % 8
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = 0.0
+    for j in range(0, m, 8):
+        s0 += a[j] * b[j]
+        s1 += a[j + 1] * b[j + 1]
+        s2 += a[j + 2] * b[j + 2]
+        s3 += a[j + 3] * b[j + 3]
+        s4 += a[j + 4] * b[j + 4]
+        s5 += a[j + 5] * b[j + 5]
+        s6 += a[j + 6] * b[j + 6]
+        s7 += a[j + 7] * b[j + 7]
+    s = ((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))
+    for j in range(m, n):
         s += a[j] * b[j]
     return s
 

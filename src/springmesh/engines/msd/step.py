@@ -29,11 +29,14 @@ Why compiled as a whole: on small scenes the Python and numpy glue between the k
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections import namedtuple
+from pathlib import Path
 
 import numpy as np
 
+from springmesh import links
 from springmesh.engines.msd import contacts as ct
 from springmesh.engines.msd import solver as sv
 from springmesh.links import drive_1, range_spring_1, soft_limit_1, strain_1, strain_coefficients_1
@@ -329,7 +332,7 @@ def _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
     wl = work[0]
     step_work = (
         wl[0], wl[1], wl[2], wl[3], wl[4], wl[5], wl[6], wl[7], np.zeros((C, 6)),
-        np.zeros((C, 3)), work[1], work[2],
+        np.zeros((C, 3)), work[1], work[2], work[3],
     )  # fmt: skip
     settings = (
         model.tol, model.rtol, model.max_newton, model.max_cg,
@@ -401,35 +404,70 @@ def _finish(model, nodes, bodies, layout, mem, counters, totals, args):
         _tear(model, nodes, layout, counters)
 
 
-@sv.njit
-def advance(steps, model, nodes, bodies, layout, mem, counters, work, stats, totals):
-    """Up to ``steps`` steps; returns how many were made. It stops early where Python must act:
-    a step found more contacts than ``mem`` holds (``counters[NEEDED]``: the capacity it
-    needs; the step is made again with room), or a link tore and the surface must open
-    (``counters[TORE]``)."""
-    counters[NEEDED] = counters[TORE] = 0
-    for s in range(steps):
+def sources_digest() -> str:
+    """A digest of every source compiled into the whole step. numba's cache checks only the
+    file of the function it caches, so a cached ``advance`` would keep an old solver.py,
+    contacts.py or links.py inside it; with the digest among its closure's values (which
+    numba's cache key includes) a change to any of them compiles it afresh."""
+    here = Path(__file__).parent
+    files = [here / "solver.py", here / "contacts.py", here / "step.py", Path(links.__file__)]
+    return hashlib.sha256(b"".join(f.read_bytes() for f in files)).hexdigest()
+
+
+def _entry_points(sources: str) -> tuple:
+    """The compiled entry points, cached with everything they call inside (see
+    ``sources_digest``)."""
+
+    @sv.njit(cache=True)
+    def advance(steps, model, nodes, bodies, layout, mem, counters, work, stats, totals):
+        """Up to ``steps`` steps; returns how many were made. It stops early where Python must
+        act: a step found more contacts than ``mem`` holds (``counters[NEEDED]``: the capacity
+        it needs; the step is made again with room), or a link tore and the surface must open
+        (``counters[TORE]``)."""
+        if not sources:
+            raise ValueError("no sources")
+        counters[NEEDED] = counters[TORE] = 0
+        for s in range(steps):
+            R, count = _begin(model, nodes, bodies, layout, mem)
+            if count > mem.found_i.shape[0]:
+                counters[NEEDED] = count
+                return s
+            args = _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
+            sv.solve_step(*args)
+            _finish(model, nodes, bodies, layout, mem, counters, totals, args)
+            if counters[TORE]:
+                return s + 1
+        return steps
+
+    @sv.njit(cache=True)
+    def contacts_needed(model, nodes, bodies, layout, mem):
+        """How many contacts the next step will have (``problem`` needs room for them)."""
+        if not sources:
+            raise ValueError("no sources")
+        return _begin(model, nodes, bodies, layout, mem)[1]
+
+    @sv.njit(cache=True)
+    def problem(model, nodes, bodies, layout, mem, counters, work, stats):
+        """The next step's problem without making the step, where ``mem`` has room for its
+        contacts (``contacts_needed``); tests check the solver's derivatives on it."""
+        if not sources:
+            raise ValueError("no sources")
         R, count = _begin(model, nodes, bodies, layout, mem)
-        if count > mem.found_i.shape[0]:
-            counters[NEEDED] = count
-            return s
-        args = _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
-        sv.solve_step(*args)
-        _finish(model, nodes, bodies, layout, mem, counters, totals, args)
-        if counters[TORE]:
-            return s + 1
-    return steps
+        return _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
+
+    return advance, contacts_needed, problem
 
 
-@sv.njit
-def contacts_needed(model, nodes, bodies, layout, mem):
-    """How many contacts the next step will have (``problem`` needs room for them)."""
-    return _begin(model, nodes, bodies, layout, mem)[1]
+advance, contacts_needed, problem = _entry_points(sources_digest())
 
 
-@sv.njit
-def problem(model, nodes, bodies, layout, mem, counters, work, stats):
-    """The next step's problem without making the step, where ``mem`` has room for its
-    contacts (``contacts_needed``); tests check the solver's derivatives on it."""
-    R, count = _begin(model, nodes, bodies, layout, mem)
-    return _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
+def cached() -> bool | None:
+    """Whether numba's cache holds ``advance`` for these sources (None: it cannot be asked;
+    the cache's interface is numba's own)."""
+    try:
+        cache = advance._cache
+        index = cache._cache_file._load_index()
+        codegen = advance.targetctx.codegen()
+        return any(cache._index_key(key[0], codegen) == key for key in index)
+    except Exception:  # noqa: BLE001 - a private interface: say nothing rather than fail
+        return None
