@@ -2,8 +2,9 @@
 studies on one machine. Engine-agnostic: a batch is a list of Simulations built as usual.
 
 Each step call advances every simulation by n steps, on ``workers`` threads. Threads help as
-far as an engine releases Python's GIL while it steps: msd's compiled kernels do (its
-per-step bookkeeping in Python does not); see docs/msd.md for what two cores give.
+far as an engine releases Python's GIL while it steps: msd makes its n steps in one compiled
+call that does; ``springmesh bench --workload batch`` measures what 1 and 2 cores give
+(docs/benchmarks.md). Each simulation's answer is its own, whatever the number of workers.
 """
 
 from __future__ import annotations
