@@ -179,7 +179,11 @@ def run(
         fn = grids
     elif workload == "batch":
         cores = [c for c in (1, 2) if c <= len(_cpus())]
-        cases = [(f"{n} scenes, {c} core{'s' * (c > 1)}", (n, c)) for n in sizes for c in cores]
+        cases = [
+            (f"{n} scene{'s' * (n != 1)}, {c} core{'s' * (c > 1)}", (n, c))
+            for n in sizes
+            for c in cores
+        ]
         fn = batch
     else:
         cases = [(f"{c}x{c}", (c,)) for c in sizes]

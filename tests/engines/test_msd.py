@@ -410,6 +410,7 @@ def test_the_first_compilation_is_said_in_one_line(monkeypatch, capsys):
     from springmesh.cli import main
 
     monkeypatch.setattr(msd, "kernels_ready", lambda: False)
+    monkeypatch.setattr(msd, "_asked", False)
     args = ["simulate", "grid", "--cells", "2", "2", "--engine", "msd", "--max-time", "0.05"]
     assert main([*args, "--json"]) == 0
     out, err = capsys.readouterr()
@@ -418,5 +419,8 @@ def test_the_first_compilation_is_said_in_one_line(monkeypatch, capsys):
         "springmesh: note: msd: compiling its kernels for the first time (about a minute; "
         "cached afterwards)"
     ]
+    engines.build(Scene(sm.grid((2, 2)), sm.Material()), "msd")
+    assert main([*args, "--json"]) == 0
+    assert capsys.readouterr().err == ""  # said once a process
     monkeypatch.undo()
     assert msd.kernels_ready() is True  # compiled in this process by now

@@ -105,8 +105,14 @@ def kernels_ready() -> bool | None:
 def create(scene: Scene, options: Options):
     from springmesh.engines.msd.simulation import MsdSimulation
 
-    if kernels_ready() is False:
-        logging.getLogger("springmesh").info(
-            "msd: compiling its kernels for the first time (about a minute; cached afterwards)"
-        )
+    global _asked
+    if not _asked:  # once a process (a batch builds many simulations before any step)
+        _asked = True
+        if kernels_ready() is False:
+            logging.getLogger("springmesh").info(
+                "msd: compiling its kernels for the first time (about a minute; cached afterwards)"
+            )
     return MsdSimulation(scene, options)
+
+
+_asked = False
