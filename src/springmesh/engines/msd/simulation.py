@@ -200,12 +200,12 @@ class MsdSimulation:
             ks, cs = mat.angular_coefficients(top)
             limit = top.spacing if mat.linear_limit is None else mat.linear_limit
             d0 = np.ascontiguousarray((top.positions[la] - top.positions[lb]).T)  # a from b
-            joints = (
+            joints = kernel.Joints(
                 la, lb, d0, k.copy(), c.copy(), np.full(m, ks), np.full(m, cs),
                 np.full(m, float(limit)), mat.limit_factor * k, mat.limit_factor * c,
                 np.zeros((3, m)), runs,
             )  # fmt: skip
-            springs = (none_i, none_i, np.zeros((3, 0)), z, z, z, z, no_runs)
+            springs = kernel.Springs(none_i, none_i, np.zeros((3, 0)), z, z, z, z, no_runs)
             law = kernel.CONFIGURABLE
         else:
             if mat.spring_model == "axial":
@@ -218,8 +218,10 @@ class MsdSimulation:
                 lo_hi = links.spring_range(mat)
                 lo, hi = np.full(m, lo_hi[0]), np.full(m, lo_hi[1])
                 law = kernel.UNITY
-            springs = (la, lb, np.ascontiguousarray(offset.T), lo, hi, k.copy(), c.copy(), runs)
-            joints = (none_i, none_i, none3, z, z, z, z, z, z, z, none3, no_runs)
+            springs = kernel.Springs(
+                la, lb, np.ascontiguousarray(offset.T), lo, hi, k.copy(), c.copy(), runs
+            )
+            joints = kernel.Joints(none_i, none_i, none3, z, z, z, z, z, z, z, none3, no_runs)
         ns, nj = len(springs[0]), len(joints[0])
         inf = np.inf
         g = scene.ground

@@ -621,8 +621,8 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     at this u. Tuples (see step._problem):
       nodes    = (h, n_rot, m, drag, inertia, angular_drag, x0 (3, n), force (3, n),
                   R (3, 3, n_rot): the node rotations, component-major)
-      springs  = (a, b, offset (3, m), lo, hi, k, c, runs)
-      joints   = (a, b, d0, k, c, ks, cs, limit, kl, cl, theta0, runs)
+      springs  = step.Springs (a, b, offset (3, m), lo, hi, k, c, runs)
+      joints   = step.Joints (a, b, d0, k, c, ks, cs, limit, kl, cl, theta0, runs)
       bodies   = (mass (K, 6, 6), force (K, 6))
       contacts = (node, body_a, arm_a, body_b, arm_b, normal, gap, kappa, mu, slip0, lambda,
                   tri, bary): node TRIANGLE puts side A on triangle tri at weights bary

@@ -64,6 +64,11 @@ Bodies = namedtuple(
         "velocity", "bound", "target_on", "target_position", "target_quaternion", "last_turn",
     ],
 )  # fmt: skip
+# The links, in the solver's order (runs: simulation.link_runs); one of the two is empty.
+Springs = namedtuple("Springs", ["a", "b", "offset", "lo", "hi", "k", "c", "runs"])
+Joints = namedtuple(
+    "Joints", ["a", "b", "d0", "k", "c", "ks", "cs", "limit", "kl", "cl", "theta0", "runs"]
+)
 Layout = namedtuple(
     "Layout", ["free", "inv_mass", "pinned_dofs", "pinned_rot_dofs", "last_change", "triangles"]
 )
@@ -133,7 +138,7 @@ def _link_variable(model, nodes, li):
     x = nodes.x
     if model.law == CONFIGURABLE:
         j = model.joints
-        a, b = j[0][li], j[1][li]
+        a, b = j.a[li], j.b[li]
         rx, ry, rz = x[a, 0] - x[b, 0], x[a, 1] - x[b, 1], x[a, 2] - x[b, 2]
         if model.n_rot > 0:  # into the parent's frame: R_b^T r
             q = nodes.q  # R_b^T r = r turned by q_b^-1
@@ -146,13 +151,13 @@ def _link_variable(model, nodes, li):
                 ry + w * ty + (qz * tx - qx * tz),
                 rz + w * tz + (qx * ty - qy * tx),
             )
-        return rx - j[2][0, li], ry - j[2][1, li], rz - j[2][2, li]
+        return rx - j.d0[0, li], ry - j.d0[1, li], rz - j.d0[2, li]
     s = model.springs
-    a, b = s[0][li], s[1][li]
+    a, b = s.a[li], s.b[li]
     return (
-        x[b, 0] - x[a, 0] - s[2][0, li],
-        x[b, 1] - x[a, 1] - s[2][1, li],
-        x[b, 2] - x[a, 2] - s[2][2, li],
+        x[b, 0] - x[a, 0] - s.offset[0, li],
+        x[b, 1] - x[a, 1] - s.offset[1, li],
+        x[b, 2] - x[a, 2] - s.offset[2, li],
     )
 
 
@@ -160,10 +165,10 @@ def _link_variable(model, nodes, li):
 def _set_coefficients(model, li, k, c):
     if model.law == CONFIGURABLE:
         j = model.joints
-        j[3][li], j[4][li] = k, c
-        j[8][li], j[9][li] = model.limit_factor * k, model.limit_factor * c
+        j.k[li], j.c[li] = k, c
+        j.kl[li], j.cl[li] = model.limit_factor * k, model.limit_factor * c
     else:
-        model.springs[5][li], model.springs[6][li] = k, c
+        model.springs.k[li], model.springs.c[li] = k, c
 
 
 @sv.njit
@@ -193,11 +198,11 @@ def _tear(model, nodes, layout, counters):
         k0 = model.k0[li]
         if model.law == CONFIGURABLE:
             _, fx, fy, fz = drive_1(wx, wy, wz, k0)
-            lim = soft_limit_1(wx, wy, wz, model.joints[7][li], model.limit_factor * k0)
+            lim = soft_limit_1(wx, wy, wz, model.joints.limit[li], model.limit_factor * k0)
             fx, fy, fz = fx + lim[1], fy + lim[2], fz + lim[3]
         else:
             s = model.springs
-            r = range_spring_1(wx, wy, wz, s[3][li], s[4][li], k0)
+            r = range_spring_1(wx, wy, wz, s.lo[li], s.hi[li], k0)
             fx, fy, fz = r[1], r[2], r[3]
         force = math.sqrt(fx * fx + fy * fy + fz * fz)
         if strain > model.break_strain or force > model.break_force:
@@ -205,7 +210,7 @@ def _tear(model, nodes, layout, counters):
             model.k0[li] = model.c0[li] = 0.0
             _set_coefficients(model, li, 0.0, 0.0)
             if model.law == CONFIGURABLE:
-                model.joints[5][li] = model.joints[6][li] = 0.0
+                model.joints.ks[li] = model.joints.cs[li] = 0.0
             torn = True
     if torn and layout.triangles.shape[0] > 0:
         counters[TORE] = 1  # the surface opens: Python takes the torn links' triangles out
@@ -285,7 +290,7 @@ def _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
         Rn = np.empty((n_rot, 3, 3))
         sv.quat_matrices(nodes.q, Rn)
         j = model.joints
-        sv.relative_rotations(nodes.q, j[0], j[1], Rn, j[10])
+        sv.relative_rotations(nodes.q, j.a, j.b, Rn, j.theta0)
         for r in range(3):
             for c in range(3):
                 for i in range(n_rot):
