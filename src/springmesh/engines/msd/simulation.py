@@ -125,9 +125,6 @@ def _object_body(o: RigidObject) -> tuple:
     return ct.SPHERE, np.zeros(3), o.radius, o.mass, np.full(3, 0.4 * o.mass * o.radius**2)
 
 
-_NO_ROTATIONS = np.zeros((3, 3, 0))
-
-
 def link_runs(links: np.ndarray, built: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The links ``built`` (indices into ``links``) in the solver's order, sorted by parent
     minus child and then by child, and their runs: (R, 4) uint64 rows (first link, count,
@@ -159,8 +156,7 @@ class MsdSimulation:
         n = top.n_nodes
         self.diagnostics = Diagnostics(node_radius=scene.material.radius(scene.topology))
         self._radius = float(mat.radius(top))
-        self._rotating = mat.joint == "configurable" and not mat.freeze_rotation
-        n_rot = n if self._rotating else 0
+        n_rot = n if mat.joint == "configurable" and not mat.freeze_rotation else 0
         self._n_rot = n_rot
         node_mass = np.full(n, float(mat.node_mass))
         inertia = np.full(n_rot, 0.4 * mat.node_mass * self._radius**2)
@@ -243,7 +239,6 @@ class MsdSimulation:
             load_stiffening=LOAD_STIFFENING, tol=float(opts.tolerance), rtol=float(opts.rtol),
             max_newton=int(opts.max_newton), max_cg=int(opts.max_cg),
         )  # fmt: skip
-        self._link_index = keep
 
         self._bodies = _Bodies()
         self._object_body: list[int] = []  # body index of each object

@@ -1230,21 +1230,28 @@ def integrate_rotations(q, w, h):
         q[i, 0], q[i, 1], q[i, 2], q[i, 3] = nw / norm, nx / norm, ny / norm, nz / norm
 
 
+@njit(inline="always")
+def turn_between(pw, px, py, pz, rw, rx, ry, rz):
+    """The rotation vector of the unit quaternion p r (w, x, y, z each), the angle in
+    [0, pi]."""
+    tw = pw * rw - px * rx - py * ry - pz * rz
+    tx = pw * rx + px * rw + py * rz - pz * ry
+    ty = pw * ry - px * rz + py * rw + pz * rx
+    tz = pw * rz + px * ry - py * rx + pz * rw
+    if tw < 0.0:
+        tw, tx, ty, tz = -tw, -tx, -ty, -tz
+    s = math.sqrt(tx * tx + ty * ty + tz * tz)
+    f = 2.0 * math.atan2(s, tw) / s if s > 1e-12 else 2.0
+    return f * tx, f * ty, f * tz
+
+
 @njit
 def relative_rotations(q, la, lb, R, out):
     """World-frame rotation vector of each link's child a relative to its parent b:
     R_b log(q_b^-1 q_a), the angle in [0, pi], into out (3, links)."""
     for li in range(la.shape[0]):
         a, b = la[li], lb[li]
-        aw, ax, ay, az = q[a, 0], q[a, 1], q[a, 2], q[a, 3]
-        bw, bx, by, bz = q[b, 0], -q[b, 1], -q[b, 2], -q[b, 3]  # q_b^-1
-        rw = bw * aw - bx * ax - by * ay - bz * az
-        rx = bw * ax + bx * aw + by * az - bz * ay
-        ry = bw * ay - bx * az + by * aw + bz * ax
-        rz = bw * az + bx * ay - by * ax + bz * aw
-        if rw < 0.0:
-            rw, rx, ry, rz = -rw, -rx, -ry, -rz
-        s = math.sqrt(rx * rx + ry * ry + rz * rz)
-        f = 2.0 * math.atan2(s, rw) / s if s > 1e-12 else 2.0
-        tx, ty, tz = f * rx, f * ry, f * rz
+        tx, ty, tz = turn_between(
+            q[b, 0], -q[b, 1], -q[b, 2], -q[b, 3], q[a, 0], q[a, 1], q[a, 2], q[a, 3]
+        )  # q_b^-1 q_a
         out[0, li], out[1, li], out[2, li] = turn(R, b, tx, ty, tz)

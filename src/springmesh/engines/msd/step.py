@@ -113,21 +113,11 @@ def _kinematic_velocities(h, bodies):
             continue
         for k in range(3):
             bodies.velocity[b, k] = (bodies.target_position[b, k] - bodies.position[b, k]) / h
-        # the turn q_target q^-1 as a rotation vector, the angle in [0, pi]
         t, q = bodies.target_quaternion, bodies.quaternion
-        tw, tx, ty, tz = t[b, 0], t[b, 1], t[b, 2], t[b, 3]
-        qw, qx, qy, qz = q[b, 0], -q[b, 1], -q[b, 2], -q[b, 3]
-        rw = tw * qw - tx * qx - ty * qy - tz * qz
-        rx = tw * qx + tx * qw + ty * qz - tz * qy
-        ry = tw * qy - tx * qz + ty * qw + tz * qx
-        rz = tw * qz + tx * qy - ty * qx + tz * qw
-        if rw < 0.0:
-            rw, rx, ry, rz = -rw, -rx, -ry, -rz
-        s = math.sqrt(rx * rx + ry * ry + rz * rz)
-        f = 2.0 * math.atan2(s, rw) / s if s > 1e-12 else 2.0
-        bodies.velocity[b, 3] = f * rx / h
-        bodies.velocity[b, 4] = f * ry / h
-        bodies.velocity[b, 5] = f * rz / h
+        wx, wy, wz = sv.turn_between(
+            t[b, 0], t[b, 1], t[b, 2], t[b, 3], q[b, 0], -q[b, 1], -q[b, 2], -q[b, 3]
+        )  # the turn q_target q^-1
+        bodies.velocity[b, 3], bodies.velocity[b, 4], bodies.velocity[b, 5] = wx / h, wy / h, wz / h
 
 
 @sv.njit
