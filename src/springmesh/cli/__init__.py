@@ -22,9 +22,9 @@ app = typer.Typer(
 
 
 def _register() -> None:
-    from springmesh.cli import calibration, grasp, run, sweep, topology, view
+    from springmesh.cli import calibration, env, grasp, run, sweep, topology, view
 
-    for module in (topology, calibration, run, sweep, view, grasp):
+    for module in (topology, calibration, run, sweep, view, grasp, env):
         module.register(app)
 
 

@@ -77,5 +77,12 @@ def resolve_id(name: str) -> str:
 
 register()
 
-__all__ = ["ENV_IDS", "SpringmeshEnv", "SpringmeshVectorEnv", "make_env", "make_vector_env",
-           "register", "resolve_id"]
+__all__ = [
+    "ENV_IDS",
+    "SpringmeshEnv",
+    "SpringmeshVectorEnv",
+    "make_env",
+    "make_vector_env",
+    "register",
+    "resolve_id",
+]

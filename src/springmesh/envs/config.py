@@ -17,6 +17,7 @@ from springmesh.errors import (
     check_choice,
     check_int,
     check_positive,
+    check_sequence,
     check_vector,
     describe,
 )
@@ -57,7 +58,7 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         if self.cells is not None:
-            cells = check_vector("cells", self.cells, 2, "must be two whole numbers >= 1")
+            cells = check_sequence("cells", self.cells, 2, "must be two whole numbers >= 1")
             object.__setattr__(self, "cells", tuple(check_int("cells", c, 1) for c in cells))
         if self.size is not None:
             size = check_vector("size", self.size, 2, "must be two lengths [m]")
@@ -129,9 +130,7 @@ def check_randomize(value: Any) -> dict[str, tuple[float, float]] | None:
     return out
 
 
-def split_kwargs(
-    kwargs: Mapping[str, Any], task_type: type, env_id: str
-) -> tuple[EnvConfig, Any]:
+def split_kwargs(kwargs: Mapping[str, Any], task_type: type, env_id: str) -> tuple[EnvConfig, Any]:
     """The common settings and the task's own, from ``make``'s keyword arguments; an unknown
     name is refused with the names allowed."""
     common = {f.name for f in dataclasses.fields(EnvConfig)}

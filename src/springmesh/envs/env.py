@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 from springmesh import engines
-from springmesh.envs.config import EnvConfig, split_kwargs
+from springmesh.envs.config import split_kwargs
 from springmesh.envs.tools import Hand, Probe
 from springmesh.errors import ParameterError, SimulationError
 from springmesh.gripper import PAD_COLOR, PALM_COLOR

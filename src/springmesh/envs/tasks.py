@@ -142,9 +142,7 @@ class ClothTask(Task):
         self.bounds = (lo, hi)
         self.color_range = (-self.radius, 0.15)
 
-    def hand(
-        self, env: SpringmeshEnv, position: np.ndarray, yaw: float
-    ) -> Hand:
+    def hand(self, env: SpringmeshEnv, position: np.ndarray, yaw: float) -> Hand:
         cfg = self.cfg
         return Hand(env.sim, self.spec, position, yaw, self.grip, cfg.hand_speed,
                     cfg.yaw_speed, self.bounds)  # fmt: skip
