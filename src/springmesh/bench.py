@@ -19,6 +19,9 @@ Workloads (each times ``steps`` steps after a warm-up):
   edge 2 m on 10 x 10 m) stepped together (``springmesh.batch.Batch``) on 1 and 2 cores, N =
   1, 16 and 256 (``cells``: other N); aggregate node-steps/s, the figure learning users
   batch for. Pinned to the cores it names, whatever ``--all-cores`` says.
+- ``env``: ClothCornerLift's native vector env (springmesh.envs, its default 10 x 10 cloth
+  and 5 physics steps an env step) with N = 1, 16 and 256 scenes on 1 and 2 cores, random
+  actions; aggregate env-steps/s ("steps/s") and node-steps/s. Pinned as ``batch``.
 
 An engine may be timed in several variants (``variants``: name and options), PhysX's
 ``spring_joint=d6`` beside its default for instance.
@@ -39,8 +42,8 @@ from springmesh.material import Material
 from springmesh.scene import Box, Scene
 from springmesh.topology import grid
 
-WORKLOADS = ("paper", "fig4", "grids", "scale", "batch")
-DEFAULT_CELLS = {"grids": (10, 20, 50), "scale": (100,), "batch": (1, 16, 256)}
+WORKLOADS = ("paper", "fig4", "grids", "scale", "batch", "env")
+DEFAULT_CELLS = {"grids": (10, 20, 50), "scale": (100,), "batch": (1, 16, 256), "env": (1, 16, 256)}
 
 
 def _timed(sim: engines.Simulation, warmup: int, steps: int) -> float:
@@ -123,6 +126,38 @@ def batch(
     return {"steps/s": scenes * steps / wall, "node-steps/s": node_steps}
 
 
+def env(
+    scenes: int, cores: int, steps: int, engine: str, options: Mapping[str, Any]
+) -> dict[str, Any]:
+    from springmesh.envs import make_vector_env
+
+    allowed = _cpus() if hasattr(os, "sched_setaffinity") else []
+    if allowed:
+        os.sched_setaffinity(0, set(allowed[:cores]))
+    try:
+        vec = make_vector_env("springmesh/ClothCornerLift-v0", scenes, workers=cores,
+                              engine=engine, engine_options=dict(options))  # fmt: skip
+        try:
+            vec.reset(seed=0)
+            rng = np.random.default_rng(0)
+            actions = rng.uniform(-1, 1, (steps, *vec.action_space.shape))
+            vec.step(actions[0])  # warm: the first step's one-off costs
+            t0 = time.perf_counter()
+            for a in actions:
+                vec.step(a)
+            wall = time.perf_counter() - t0
+            repeat = vec.envs[0].config.action_repeat
+            nodes = vec.envs[0].topology.n_nodes
+        finally:
+            vec.close()
+    finally:
+        if allowed:
+            os.sched_setaffinity(0, set(allowed))
+    rate = scenes * steps / wall
+    return {"steps/s": rate, "physics steps per env step": repeat,
+            "node-steps/s": rate * repeat * nodes}  # fmt: skip
+
+
 def _cpus() -> list[int]:
     return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
 
@@ -177,14 +212,14 @@ def run(
     elif workload == "grids":
         cases = [(f"{c}x{c} {j}", (c, j)) for c in sizes for j in ("spring", "configurable")]
         fn = grids
-    elif workload == "batch":
+    elif workload in ("batch", "env"):
         cores = [c for c in (1, 2) if c <= len(_cpus())]
         cases = [
             (f"{n} scene{'s' * (n != 1)}, {c} core{'s' * (c > 1)}", (n, c))
             for n in sizes
             for c in cores
         ]
-        fn = batch
+        fn = batch if workload == "batch" else env
     else:
         cases = [(f"{c}x{c}", (c,)) for c in sizes]
         fn = scale

@@ -6,6 +6,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import springmesh.envs
 from springmesh.cli import main
@@ -203,3 +205,32 @@ def test_cli_lists_and_runs(capsys):
     assert "env id" in capsys.readouterr().err
     assert main(["env", "run", "PadPress", "--set", "target_force=-1"]) == 2
     assert "target_force" in capsys.readouterr().err
+
+
+def test_cli_writes_a_video(tmp_path, capsys):
+    path = tmp_path / "fold.mp4"
+    small = ["horizon=3", "cells=[4,4]", "width=64", "height=48"]
+    args = ["env", "run", "ClothFold", "--episodes", "1", "--video", str(path)]
+    args += [a for s in small for a in ("--set", s)]
+    assert main(args) == 0
+    assert path.stat().st_size > 0 and not list(tmp_path.glob("*.tmp*"))
+
+
+_VALUES = st.one_of(
+    st.none(), st.booleans(), st.integers(-3, 300), st.floats(allow_nan=True),
+    st.text(max_size=8), st.lists(st.integers(-2, 9), max_size=3),
+)  # fmt: skip
+_SETTINGS = ["cells", "size", "material", "gripper", "engine", "friction", "horizon",
+             "action_repeat", "obs_mode", "keypoints", "width", "height", "render_mode",
+             "randomize", "hand_speed", "yaw_speed", "squeeze", "lift", "target_force"]  # fmt: skip
+
+
+@settings(max_examples=150)
+@given(st.dictionaries(st.sampled_from(_SETTINGS), _VALUES, max_size=3))
+def test_any_settings_make_an_env_or_a_parameter_error(kwargs):
+    env_id = "springmesh/PadPress-v0" if "target_force" in kwargs else ENV_IDS[0]
+    try:
+        env = make_env(env_id, **kwargs)
+    except ParameterError:
+        return
+    assert env.observation_space.shape and env.action_space.shape

@@ -201,7 +201,9 @@ def engines(as_json: JsonOut = False) -> None:
 def bench(
     workload: Annotated[
         str,
-        typer.Option(help="Workload: paper, fig4, grids, scale or batch (docs/benchmarks.md)."),
+        typer.Option(
+            help="Workload: paper, fig4, grids, scale, batch or env (docs/benchmarks.md)."
+        ),
     ] = "paper",
     engine: Annotated[
         list[str] | None,
@@ -213,7 +215,7 @@ def bench(
     steps: Annotated[int, typer.Option(help="Steps timed per case.")] = 100,
     cells: Annotated[
         list[int] | None,
-        typer.Option(help="grids, scale: cells per side; batch: scenes (repeat)."),
+        typer.Option(help="grids, scale: cells per side; batch, env: scenes (repeat)."),
     ] = None,
     engine_option: Annotated[
         list[str] | None, typer.Option(help="ENGINE:KEY=VALUE, an engine's option (repeat).")
@@ -236,8 +238,8 @@ def bench(
             name, _, rest = item.partition(":")
             own = parse_assignments("--engine", rest.split(",")) if rest else {}
             variants.append((name, own))
-    # the batch workload sets its own cores (1 and 2)
-    cpu = None if all_cores or workload == "batch" else b.one_core()
+    # the batch and env workloads set their own cores (1 and 2)
+    cpu = None if all_cores or workload in ("batch", "env") else b.one_core()
     rows = b.run(workload, None, steps, cells, options, variants=variants)
     if as_json:
         emit({"workload": workload, "cpu": cpu, "rows": rows}, True)

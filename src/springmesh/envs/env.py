@@ -68,13 +68,18 @@ class SpringmeshEnv(gym.Env):
         rng = self.np_random
         scene = self.task.scene(rng)
         self.scene = scene
-        self.sim = engines.build(scene, self.config.engine, self.options)
-        self.sim.step(SETTLE_STEPS)
+        self.fresh_simulation()
         self.tool = self.task.start(self, rng)
         self.steps = 0
         self._blew_up = None
         info = self.task.evaluate(self)[1]
         return self._observation(), self._info(info)
+
+    def fresh_simulation(self) -> engines.Simulation:
+        """This episode's scene built anew on the engine, the cloth settled on the ground."""
+        self.sim = engines.build(self.scene, self.config.engine, self.options)
+        self.sim.step(SETTLE_STEPS)
+        return self.sim
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.sim is None or self.tool is None:

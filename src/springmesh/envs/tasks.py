@@ -42,6 +42,10 @@ CLOTH = dict(k=50.0, c=1.0, joint="configurable", node_mass=0.01, friction=0.6,
 RADIUS_PER_SPACING = 0.2  # node sphere radius / spacing (0.01 m on the demo's 0.05 m)
 CRUMPLE_SPEED = 1.0  # [m/s] of the node that ClothFlatten's reset carries
 CRUMPLE_SETTLE = 100  # physics steps the dropped cloth falls and settles
+CRUMPLE_TRIES = 5
+# Fold and Flatten's cloth: the demo cloth's bending (k r^2 = 0.125 N m/rad) springs a fold or
+# a crumple back open within a second; at 1e-4 N m/rad they stay.
+LIMP = {"angular_stiffness": 1e-4}
 
 
 def _material(base: Material, given: Any, preset_material) -> Material:
@@ -223,8 +227,7 @@ class Fold(ClothTask):
     success_distance: float | None = None
     ends_on_success = False
     horizon = 300
-    # The demo cloth's bending (k r^2) springs a fold back open; this one stays folded.
-    material_defaults = {"angular_stiffness": 1e-4}
+    material_defaults = LIMP
 
     def __post_init__(self) -> None:
         if self.success_distance is not None:
@@ -255,10 +258,13 @@ class Flatten(ClothTask):
     """Spread a crumpled cloth flat. Each reset takes a seeded random node up to a random height
     in ``drop_height`` [m], carries it across the cloth (0.4 to 0.8 of its width, a random
     direction), lays it down and lets go; the metric is SoftGym's normalised coverage
-    (0 as dropped, 1 flat); success: coverage of ``success_coverage`` of the flat cloth's."""
+    (0 as dropped, 1 flat); success: coverage of ``success_coverage`` of the flat cloth's.
+    A drop that covers more than ``max_start_coverage`` of it is drawn again (5 tries)."""
 
     drop_height: tuple[float, float] = (0.2, 0.4)
     success_coverage: float = 0.9
+    max_start_coverage: float = 0.8  # a drop covering more is drawn again
+    material_defaults = LIMP
     ends_on_success = False
     horizon = 200
 
@@ -267,9 +273,10 @@ class Flatten(ClothTask):
         if not 0 < lo <= hi:
             raise ParameterError("drop_height", self.drop_height, "must be 0 < low <= high")
         self.drop_height = (lo, hi)
-        s = check_positive("success_coverage", self.success_coverage)
-        if s > 1:
-            raise ParameterError("success_coverage", s, "must be a fraction in (0, 1]")
+        for name in ("success_coverage", "max_start_coverage"):
+            s = check_positive(name, getattr(self, name))
+            if s > 1:
+                raise ParameterError(name, s, "must be a fraction in (0, 1]")
 
     def configure(self, cfg: EnvConfig) -> None:
         super().configure(cfg)
@@ -285,6 +292,20 @@ class Flatten(ClothTask):
                 f"ClothFlatten crumples its cloth with runtime edits, which engine "
                 f"{sim.engine!r} does not provide"
             )
+        # A drop that leaves the cloth nearly flat is drawn again (from a fresh simulation,
+        # so the seed alone decides), up to CRUMPLE_TRIES times.
+        for attempt in range(CRUMPLE_TRIES):
+            if attempt:
+                sim = env.fresh_simulation()
+            self._crumple(sim, env.scene.dt, rng)
+            covered = self.raster.area(sim.state().node_positions) / self.flat_area
+            if covered <= self.max_start_coverage:
+                break
+        self.start_area = self.raster.area(sim.state().node_positions)
+        offset = np.r_[rng.uniform(-0.05, 0.05, 2), rng.uniform(0.15, 0.2)]
+        return self.hand(env, self.centre + offset, rng.uniform(-math.pi, math.pi))
+
+    def _crumple(self, sim: Any, dt: float, rng: np.random.Generator) -> None:
         top = np.flatnonzero(self.topology.layer == 0)
         node = int(rng.choice(top))
         height = float(rng.uniform(*self.drop_height))
@@ -297,15 +318,12 @@ class Flatten(ClothTask):
         p2 = p0 + [shift * math.cos(turn), shift * math.sin(turn), 0.05 - p0[2]]
         sim.set_node_pinned(node, True)
         for a, b in ((p0, p1), (p1, p2)):
-            n = max(1, math.ceil(float(np.linalg.norm(b - a)) / (CRUMPLE_SPEED * env.scene.dt)))
+            n = max(1, math.ceil(float(np.linalg.norm(b - a)) / (CRUMPLE_SPEED * dt)))
             for i in range(1, n + 1):
                 sim.move_pinned_node(node, a + (b - a) * (i / n))
                 sim.step(1)
         sim.set_node_pinned(node, False)
         sim.step(CRUMPLE_SETTLE)
-        self.start_area = self.raster.area(sim.state().node_positions)
-        offset = np.r_[rng.uniform(-0.05, 0.05, 2), rng.uniform(0.15, 0.2)]
-        return self.hand(env, self.centre + offset, rng.uniform(-math.pi, math.pi))
 
     def evaluate(self, env: SpringmeshEnv) -> tuple[float, dict[str, Any]]:
         area = self.raster.area(env.sim.state().node_positions)

@@ -14,7 +14,6 @@ import numpy as np
 from springmesh.engines import KinematicBodies, Simulation
 from springmesh.errors import UnsupportedSceneError
 from springmesh.gripper import Gripper, GripperSpec
-from springmesh.rotations import quat_about
 
 
 def kinematic(sim: Simulation, task: str) -> KinematicBodies:
@@ -65,7 +64,15 @@ class Hand:
         ]  # fmt: skip
 
     def _quat(self) -> np.ndarray:
-        return quat_about((0.0, 0.0, 1.0), self.yaw)
+        return np.array([math.cos(self.yaw / 2), 0.0, 0.0, math.sin(self.yaw / 2)])
+
+    def _pad_positions(self) -> np.ndarray:
+        """Gripper.pad_positions for a hand that only yaws: trigonometry instead of scipy's
+        Rotation, which took 60 % of an env step in the per-physics-step path."""
+        g = self.gripper
+        reach = g.opening / 2 + self.spec.pad_size[0] / 2
+        off = reach * np.array([math.cos(self.yaw), math.sin(self.yaw), 0.0])
+        return np.stack([g.position + off, g.position - off])
 
     def command(self, action: np.ndarray) -> None:
         self._rates = action[:3] * self.hand_speed, float(action[3]) * self.yaw_speed
@@ -81,10 +88,10 @@ class Hand:
         self.yaw_rate = w
         self.yaw = math.remainder(self.yaw + w * dt, math.tau)
         before = g.opening
-        g.set_pose(new, self._quat())
+        g.position, g.quaternion = new, self._quat()  # finite by construction: no set_pose
         g.update(dt)
         self.opening_rate = (g.opening - before) / dt
-        for pad, p in zip(self.pads, g.pad_positions(), strict=True):
+        for pad, p in zip(self.pads, self._pad_positions(), strict=True):
             self.sim.set_kinematic_target(pad, p, g.quaternion)
 
     def observation(self) -> np.ndarray:
