@@ -68,6 +68,15 @@ def test_the_batch_workload_counts_node_steps_on_one_and_two_cores():
         assert r["node-steps/s"] == pytest.approx(r["steps/s"] * 441)  # 21 x 21 nodes
 
 
+def test_the_env_workload_counts_env_steps_and_node_steps():
+    rows = bench.run("env", ["msd"], steps=2, cells=[2])
+    cores = 2 if len(bench._cpus()) >= 2 else 1
+    assert [r["case"] for r in rows] == ["2 scenes, 1 core", "2 scenes, 2 cores"][:cores]
+    for r in rows:
+        per_env_step = r["physics steps per env step"] * 121  # 11 x 11 nodes
+        assert r["node-steps/s"] == pytest.approx(r["steps/s"] * per_env_step)
+
+
 def test_bench_variants_on_the_command_line(capsys):
     args = ["bench", "--workload", "grids", "--cells", "3", "--steps", "2", "--all-cores"]
     assert main([*args, "--engine", "msd", "--engine", "msd:rtol=0.001", "--json"]) == 0

@@ -29,9 +29,10 @@ An engine may be timed in several variants (``variants``: name and options), Phy
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -109,19 +110,11 @@ def batch(
     top = grid((20, 20), size=(10, 10))
     mat = Material(joint="spring", spring_model="unity")
     scene = Scene(top, mat, (Box(edge=2, mass=1),))
-    # Affinity is a thread's own and inherited: set before the batch makes its threads.
-    allowed = _cpus() if hasattr(os, "sched_setaffinity") else []
-    if allowed:
-        os.sched_setaffinity(0, set(allowed[:cores]))
-    try:
-        with Batch([scene] * scenes, engine, options, workers=cores) as b:
-            b.step(20)  # the cube lands
-            t0 = time.perf_counter()
-            b.step(steps)
-            wall = time.perf_counter() - t0
-    finally:
-        if allowed:
-            os.sched_setaffinity(0, set(allowed))
+    with _on_cores(cores), Batch([scene] * scenes, engine, options, workers=cores) as b:
+        b.step(20)  # the cube lands
+        t0 = time.perf_counter()
+        b.step(steps)
+        wall = time.perf_counter() - t0
     node_steps = scenes * top.n_nodes * steps / wall
     return {"steps/s": scenes * steps / wall, "node-steps/s": node_steps}
 
@@ -131,10 +124,7 @@ def env(
 ) -> dict[str, Any]:
     from springmesh.envs import make_vector_env
 
-    allowed = _cpus() if hasattr(os, "sched_setaffinity") else []
-    if allowed:
-        os.sched_setaffinity(0, set(allowed[:cores]))
-    try:
+    with _on_cores(cores):
         vec = make_vector_env("springmesh/ClothCornerLift-v0", scenes, workers=cores,
                               engine=engine, engine_options=dict(options))  # fmt: skip
         try:
@@ -150,12 +140,23 @@ def env(
             nodes = vec.envs[0].topology.n_nodes
         finally:
             vec.close()
-    finally:
-        if allowed:
-            os.sched_setaffinity(0, set(allowed))
     rate = scenes * steps / wall
     return {"steps/s": rate, "physics steps per env step": repeat,
             "node-steps/s": rate * repeat * nodes}  # fmt: skip
+
+
+@contextlib.contextmanager
+def _on_cores(cores: int) -> Iterator[None]:
+    """This process pinned to its first ``cores`` CPUs for the block. Affinity is a thread's
+    own and inherited: enter before a batch or vector env makes its threads."""
+    allowed = _cpus() if hasattr(os, "sched_setaffinity") else []
+    if allowed:
+        os.sched_setaffinity(0, set(allowed[:cores]))
+    try:
+        yield
+    finally:
+        if allowed:
+            os.sched_setaffinity(0, set(allowed))
 
 
 def _cpus() -> list[int]:

@@ -46,6 +46,7 @@ CRUMPLE_TRIES = 5
 # Fold and Flatten's cloth: the demo cloth's bending (k r^2 = 0.125 N m/rad) springs a fold or
 # a crumple back open within a second; at 1e-4 N m/rad they stay.
 LIMP = {"angular_stiffness": 1e-4}
+SUCCESS_BONUS = 5.0  # added on the step that succeeds
 
 
 def _material(base: Material, given: Any, preset_material) -> Material:
@@ -206,7 +207,11 @@ class CornerLift(ClothTask):
         self.streak = self.streak + env.dt_env if ok else 0.0
         success = self.streak >= self.hold_time - 1e-9
         reach = float(np.linalg.norm(hand.gripper.position - p))
-        reward = -reach - 2.0 * error / self.lift + 0.5 * held + (10.0 if success else 0.0)
+        # Staged as ManiSkill's dense rewards are: reach (0..1), then, held, lift (1..2).
+        reward = 1.0 - math.tanh(10.0 * reach)
+        if held:
+            reward += 2.0 - math.tanh(3.0 * error / self.lift)
+        reward += SUCCESS_BONUS if success else 0.0
         info = {"is_success": success, "metric": error, "held": held, "slip": self.slip,
                 "grip_force": float(forces.min()) if len(forces) else 0.0}  # fmt: skip
         return reward, info
@@ -395,7 +400,7 @@ class PadPress(Task):
         error = abs(force - self.target_force) / self.target_force
         self.streak = self.streak + env.dt_env if error < self.tolerance else 0.0
         success = self.streak >= self.hold_time - 1e-9
-        reward = -min(error, 2.0) + (10.0 if success else 0.0)
+        reward = -min(error, 2.0) + (SUCCESS_BONUS if success else 0.0)
         depth = self.surface - (probe.position[2] - probe.half_size[2])
         info = {"is_success": success, "metric": error, "force": force, "depth": float(depth)}
         return reward, info
