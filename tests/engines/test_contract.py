@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import springmesh as sm
-from springmesh import engines, oracle
-from springmesh.engines import KinematicBodies, RuntimeEdits, State
+from springmesh import engines, oracle, rotations
+from springmesh.engines import KinematicBodies, KinematicPaths, RuntimeEdits, State
 from springmesh.errors import (
     EngineUnavailableError,
     ParameterError,
@@ -297,6 +297,36 @@ def test_kinematic_bodies_push_and_feel(engine):
         sim.step(1)
     assert sim.state().object_poses[0, 0] > 5.05  # the ball was pushed along
     assert math.isfinite(sim.state().object_poses[0, 0])
+
+
+def _pad_sweep(engine):
+    """A pad sweeping +x through a ball on the ground, and the path it takes: 40 steps."""
+    scene = Scene(
+        far_mesh(), sm.Material(), (Sphere(radius=0.2, mass=1.0, position=(4.5, 0, 0.2)),),
+        ground=Ground(height=0.0),
+    )  # fmt: skip
+    sim = build(scene, engine, exact=False)
+    sim.add_kinematic_box((0.1, 0.5, 0.5), (4.0, 0, 0.5))
+    s = np.arange(1, 41)[:, None, None]
+    path = np.array([4.0, 0.0, 0.5]) + s * [0.01, 0.0, 0.0]
+    turn = np.broadcast_to(rotations.quat_about((0, 0, 1), 0.2), (40, 1, 4)).copy()
+    return sim, path, turn
+
+
+def test_a_kinematic_path_moves_the_boxes_as_step_by_step_targets_do(engine):
+    claims(engine, "kinematic-bodies")
+    a, path, turn = _pad_sweep(engine)
+    b, _, _ = _pad_sweep(engine)
+    engines.step_along(a, path, turn)  # one call where the engine has KinematicPaths
+    for p, q in zip(path, turn, strict=True):
+        b.set_kinematic_target(0, p[0], q[0])
+        b.step(1)
+    np.testing.assert_allclose(a.kinematic_poses()[0, :3], path[-1, 0], atol=1e-9)
+    assert a.state().object_poses[0, 0] > 4.55  # the ball was pushed
+    if isinstance(a, KinematicPaths):  # the same targets in the same order: the same bytes
+        assert a.state().object_poses.tobytes() == b.state().object_poses.tobytes()
+    with pytest.raises(ParameterError, match="positions"):
+        engines.step_along(a, path[:, :, :2], turn)
 
 
 def test_links_tear_past_their_break_force_and_stay_broken(engine):

@@ -27,12 +27,14 @@ from springmesh.engines.protocol import (
     CAPABILITIES,
     EngineOptions,
     KinematicBodies,
+    KinematicPaths,
     RuntimeEdits,
     Simulation,
     State,
     Tearing,
     capabilities_of,
     distribution_version,
+    step_along,
 )
 from springmesh.errors import EngineUnavailableError, ParameterError, check_choice
 from springmesh.scene import Scene
@@ -133,6 +135,7 @@ __all__ = [
     "ENGINES",
     "EngineOptions",
     "KinematicBodies",
+    "KinematicPaths",
     "RuntimeEdits",
     "Simulation",
     "State",
@@ -146,4 +149,5 @@ __all__ = [
     "make_options",
     "precise_options",
     "settings",
+    "step_along",
 ]

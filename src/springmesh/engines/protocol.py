@@ -156,6 +156,46 @@ class KinematicBodies(Protocol):
 
 
 @runtime_checkable
+class KinematicPaths(Protocol):
+    """Kinematic boxes moved along a path of many steps in one call (a gripper's path over an
+    action), where an engine can do without a call a step; :func:`step_along` falls back to
+    one target and one step at a time elsewhere."""
+
+    def step_kinematic(self, positions: np.ndarray, quaternions: np.ndarray) -> None:
+        """len(positions) steps; after step s, box p is at positions[s, p] (S, P, 3) with
+        orientation quaternions[s, p] (S, P, 4)."""
+
+
+def step_along(sim: Any, positions: np.ndarray, quaternions: np.ndarray) -> None:
+    """Step ``sim`` (KinematicBodies) len(positions) times, kinematic box p reaching
+    positions[s, p] and quaternions[s, p] after step s: in one call where the engine has
+    KinematicPaths, else a target and a step at a time (the same motion)."""
+    if isinstance(sim, KinematicPaths):
+        sim.step_kinematic(positions, quaternions)
+        return
+    positions, quaternions = check_path(positions, quaternions, len(sim.kinematic_poses()))
+    for pos, quat in zip(positions, quaternions, strict=True):
+        for p in range(len(pos)):
+            sim.set_kinematic_target(p, pos[p], quat[p])
+        sim.step(1)
+
+
+def check_path(positions: Any, quaternions: Any, boxes: int) -> tuple[np.ndarray, np.ndarray]:
+    """A kinematic path's arrays: (S, boxes, 3) finite positions, (S, boxes, 4) unit
+    quaternions (normalised here), the same S."""
+    p, q = np.asarray(positions, float), np.asarray(quaternions, float)
+    if p.ndim != 3 or p.shape[1:] != (boxes, 3) or not np.isfinite(p).all():
+        raise ParameterError("positions", f"shape {p.shape}", f"must be finite (S, {boxes}, 3)")
+    if q.shape != (len(p), boxes, 4) or not np.isfinite(q).all():
+        shape = (len(p), boxes, 4)
+        raise ParameterError("quaternions", f"shape {q.shape}", f"must be finite {shape}")
+    norm = np.linalg.norm(q, axis=2, keepdims=True)
+    if (norm == 0).any():
+        raise ParameterError("quaternions", "a zero quaternion", "must be unit quaternions")
+    return p, q / norm
+
+
+@runtime_checkable
 class Tearing(Protocol):
     """Links that break (the material's break_strain / break_force) and stay broken."""
 
@@ -166,6 +206,7 @@ class Tearing(Protocol):
 CAPABILITIES: dict[str, type] = {
     "runtime-edits": RuntimeEdits,
     "kinematic-bodies": KinematicBodies,
+    "kinematic-paths": KinematicPaths,
     "tearing": Tearing,
 }
 

@@ -88,9 +88,7 @@ class SpringmeshEnv(gym.Env):
         self.tool.command(a)
         dt = self.scene.dt
         try:
-            for _ in range(self.config.action_repeat):
-                self.tool.move(dt)
-                self.sim.step(1)
+            engines.step_along(self.sim, *self.tool.path(dt, self.config.action_repeat))
             check_state(self.sim)
         except SimulationError as e:  # the episode ends with its cause, not with NaN
             self._blew_up = str(e)

@@ -1,8 +1,9 @@
 """What an agent moves: the parallel-jaw hand (cloth tasks) and a probe (the pad press).
 
 Both are an engine's kinematic boxes (the KinematicBodies capability). An action sets rates;
-each physics step the tool moves by one step of them and tells the engine where its boxes will
-be after the step, so contacts see a moving box, never a teleport.
+each physics step the tool moves by one step of them: ``path`` gives the engine where its boxes
+will be after each step of the action (engines.step_along hands the path over in one call
+where the engine can take it), so contacts see a moving box, never a teleport.
 """
 
 from __future__ import annotations
@@ -66,33 +67,38 @@ class Hand:
     def _quat(self) -> np.ndarray:
         return np.array([math.cos(self.yaw / 2), 0.0, 0.0, math.sin(self.yaw / 2)])
 
-    def _pad_positions(self) -> np.ndarray:
-        """Gripper.pad_positions for a hand that only yaws: trigonometry instead of scipy's
-        Rotation, which took 60 % of an env step in the per-physics-step path."""
-        g = self.gripper
-        reach = g.opening / 2 + self.spec.pad_size[0] / 2
-        off = reach * np.array([math.cos(self.yaw), math.sin(self.yaw), 0.0])
-        return np.stack([g.position + off, g.position - off])
-
     def command(self, action: np.ndarray) -> None:
         self._rates = action[:3] * self.hand_speed, float(action[3]) * self.yaw_speed
         s = (float(action[4]) + 1) / 2
         self.gripper.command(self.grip + s * (self.spec.stroke_max - self.grip))
 
-    def move(self, dt: float) -> None:
-        """One physics step of the commanded rates: the pads' targets for the next step."""
+    def path(self, dt: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """The pads' poses after each of the next ``steps`` physics steps of the commanded
+        rates, (steps, 2, 3) and (steps, 2, 4); the hand ends where the path does. Arrays and
+        trigonometry for a hand that only yaws: scipy's Rotation, one step at a time, cost 60 %
+        of an env step."""
         v, w = self._rates
         g = self.gripper
-        new = np.clip(g.position + v * dt, self.lo, self.hi)
-        self.velocity = (new - g.position) / dt
+        i = np.arange(1, steps + 1, dtype=float)
+        # Constant rates: the cumulative motion clipped is the motion clipped step by step.
+        centre = np.clip(g.position + np.outer(i * dt, v), self.lo, self.hi)
+        yaw = self.yaw + w * dt * i
+        gap = g.target - g.opening
+        opening = g.opening + math.copysign(1.0, gap) * np.minimum(abs(gap), g.speed * dt * i)
+        reach = (opening / 2 + self.spec.pad_size[0] / 2)[:, None]
+        axis = np.stack([np.cos(yaw), np.sin(yaw), np.zeros(steps)], axis=1)
+        pads = np.stack([centre + reach * axis, centre - reach * axis], axis=1)
+        zero = np.zeros(steps)
+        q = np.stack([np.cos(yaw / 2), zero, zero, np.sin(yaw / 2)], axis=1)
+        last_centre = centre[-2] if steps > 1 else g.position
+        last_opening = opening[-2] if steps > 1 else g.opening
+        self.velocity = (centre[-1] - last_centre) / dt
+        self.opening_rate = (opening[-1] - last_opening) / dt
         self.yaw_rate = w
-        self.yaw = math.remainder(self.yaw + w * dt, math.tau)
-        before = g.opening
-        g.position, g.quaternion = new, self._quat()  # finite by construction: no set_pose
-        g.update(dt)
-        self.opening_rate = (g.opening - before) / dt
-        for pad, p in zip(self.pads, self._pad_positions(), strict=True):
-            self.sim.set_kinematic_target(pad, p, g.quaternion)
+        self.yaw = math.remainder(float(yaw[-1]), math.tau)
+        # finite by construction: set directly, not through set_pose's checks
+        g.position, g.opening, g.quaternion = centre[-1].copy(), float(opening[-1]), q[-1].copy()
+        return pads, np.repeat(q[:, None], 2, axis=1)
 
     def observation(self) -> np.ndarray:
         g = self.gripper
@@ -138,11 +144,19 @@ class Probe:
     def command(self, action: np.ndarray) -> None:
         self._rate = float(action[0]) * self.speed
 
-    def move(self, dt: float) -> None:
-        z = float(np.clip(self.position[2] + self._rate * dt, self.lo, self.hi))
-        self.velocity = (z - self.position[2]) / dt
-        self.position[2] = z
-        self.sim.set_kinematic_target(self.box, self.position, (1.0, 0.0, 0.0, 0.0))
+    def path(self, dt: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """The probe's poses after each of the next ``steps`` physics steps, (steps, 1, 3) and
+        (steps, 1, 4)."""
+        i = np.arange(1, steps + 1, dtype=float)
+        z = np.clip(self.position[2] + self._rate * dt * i, self.lo, self.hi)
+        last = z[-2] if steps > 1 else self.position[2]
+        self.velocity = float(z[-1] - last) / dt
+        at = np.repeat(self.position[None], steps, axis=0)
+        at[:, 2] = z
+        self.position = at[-1].copy()
+        q = np.zeros((steps, 1, 4))
+        q[:, :, 0] = 1.0
+        return at[:, None], q
 
     def force(self) -> float:
         """The pad's push on the probe along +z over the last step [N]."""

@@ -28,6 +28,7 @@ from springmesh.engines.protocol import (
     State,
     check_node_forces,
     check_pad,
+    check_path,
     check_pin_edit,
     check_point,
     check_quaternion,
@@ -295,10 +296,26 @@ class MsdSimulation:
         return int(self._totals[kernel.STEPS]) * self.scene.dt
 
     def step(self, n: int = 1) -> None:
-        left = int(n)
+        self._advance(int(n), kernel.NO_SCHEDULE)
+
+    def step_kinematic(self, positions: np.ndarray, quaternions: np.ndarray) -> None:
+        """len(positions) steps in one compiled call, kinematic box p at positions[s, p]
+        (S, P, 3) and quaternions[s, p] (S, P, 4) after step s (KinematicPaths)."""
+        pads = self._pad_body
+        p, q = check_path(positions, quaternions, len(pads))
+        n_bodies = len(self._bodies.mass)
+        on = np.zeros((len(p), n_bodies), bool)
+        at, turn = np.zeros((len(p), n_bodies, 3)), np.zeros((len(p), n_bodies, 4))
+        on[:, pads], at[:, pads], turn[:, pads] = True, p, q
+        self._advance(len(p), kernel.schedule(on, at, turn))
+
+    def _advance(self, n: int, plan: kernel.Schedule) -> None:
+        left = n
         c = self._counters
         while left > 0:
-            left -= kernel.advance(left, *self._kernel_args())
+            done = n - left
+            rest = kernel.Schedule(plan.on[done:], plan.position[done:], plan.quaternion[done:])
+            left -= kernel.advance(left, rest, *self._kernel_args())
             if c[kernel.NEEDED]:
                 self._grow_memory(int(c[kernel.NEEDED]))
             if c[kernel.TORE]:

@@ -72,6 +72,10 @@ Joints = namedtuple(
 Layout = namedtuple(
     "Layout", ["free", "inv_mass", "pinned_dofs", "pinned_rot_dofs", "last_change", "triangles"]
 )
+# Kinematic targets for the steps to come: before step s (s < len), each body b with
+# on[s, b] gets position[s, b] and quaternion[s, b] as its target (a gripper's path handed
+# over at once rather than one step a call). Empty: none.
+Schedule = namedtuple("Schedule", ["on", "position", "quaternion"])
 Memory = namedtuple(
     "Memory",
     ["keys", "slip", "lam", "index", "force", "triangle",
@@ -86,6 +90,14 @@ N_COUNTERS = 4
 # totals
 STEPS, NEWTON, CG, UNCONVERGED, WORST, DEEPEST, CONTACTS = range(7)
 N_TOTALS = 7
+
+
+def schedule(on: np.ndarray, position: np.ndarray, quaternion: np.ndarray) -> Schedule:
+    return Schedule(np.ascontiguousarray(on, np.bool_), np.ascontiguousarray(position, float),
+                    np.ascontiguousarray(quaternion, float))  # fmt: skip
+
+
+NO_SCHEDULE = schedule(np.zeros((0, 0), bool), np.zeros((0, 0, 3)), np.zeros((0, 0, 4)))
 
 
 def memory(cap: int, old: Memory | None = None, count: int = 0) -> Memory:
@@ -414,15 +426,22 @@ def _entry_points(sources: str) -> tuple:
     ``sources_digest``)."""
 
     @sv.njit(cache=True)
-    def advance(steps, model, nodes, bodies, layout, mem, counters, work, stats, totals):
-        """Up to ``steps`` steps; returns how many were made. It stops early where Python must
-        act: a step found more contacts than ``mem`` holds (``counters[NEEDED]``: the capacity
-        it needs; the step is made again with room), or a link tore and the surface must open
+    def advance(steps, plan, model, nodes, bodies, layout, mem, counters, work, stats, totals):
+        """Up to ``steps`` steps, the kinematic targets of ``plan`` (a Schedule) set before
+        each of its steps; returns how many were made. It stops early where Python must act:
+        a step found more contacts than ``mem`` holds (``counters[NEEDED]``: the capacity it
+        needs; the step is made again with room), or a link tore and the surface must open
         (``counters[TORE]``)."""
         if not sources:
             raise ValueError("no sources")
         counters[NEEDED] = counters[TORE] = 0
         for s in range(steps):
+            if s < plan.on.shape[0]:
+                for b in range(plan.on.shape[1]):
+                    if plan.on[s, b]:
+                        bodies.target_on[b] = True
+                        bodies.target_position[b] = plan.position[s, b]
+                        bodies.target_quaternion[b] = plan.quaternion[s, b]
             R, count = _begin(model, nodes, bodies, layout, mem)
             if count > mem.found_i.shape[0]:
                 counters[NEEDED] = count
