@@ -47,6 +47,7 @@ CRUMPLE_TRIES = 5
 # a crumple back open within a second; at 1e-4 N m/rad they stay.
 LIMP = {"angular_stiffness": 1e-4}
 SUCCESS_BONUS = 5.0  # added on the step that succeeds
+LIFT_REWARD_MAX = 3.0  # CornerLift's largest reward a step
 
 
 def _material(base: Material, given: Any, preset_material) -> Material:
@@ -211,7 +212,8 @@ class CornerLift(ClothTask):
         reward = 1.0 - math.tanh(10.0 * reach)
         if held:
             reward += 2.0 - math.tanh(3.0 * error / self.lift)
-        reward += SUCCESS_BONUS if success else 0.0
+        if success:  # the episode ends: what holding at the target to the horizon would earn
+            reward += LIFT_REWARD_MAX * max(env.horizon - env.steps, 0) + SUCCESS_BONUS
         info = {"is_success": success, "metric": error, "held": held, "slip": self.slip,
                 "grip_force": float(forces.min()) if len(forces) else 0.0}  # fmt: skip
         return reward, info
