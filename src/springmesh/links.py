@@ -225,6 +225,33 @@ def angular_drive(theta: np.ndarray, k: float, hessian: bool = True) -> Terms:
 
 
 # -- the links of a mesh -------------------------------------------------------------------
+# -- the facts the engines' builders share (each written here once) ------------------------
+def sphere_inertia(mass: float, radius: float) -> float:
+    """A solid sphere's moment of inertia, 2/5 m r^2 (a node's; PhysX's and MuJoCo's spheres)."""
+    return 0.4 * mass * radius * radius
+
+
+def box_inertia(mass: float, half: np.ndarray) -> np.ndarray:
+    """(3,) principal moments of a solid box of half extents ``half``: m/3 (b^2 + c^2), ..."""
+    h2 = np.asarray(half, float) ** 2
+    return mass / 3.0 * np.array([h2[1] + h2[2], h2[0] + h2[2], h2[0] + h2[1]])
+
+
+def node_inertia(material: Material, top: Topology) -> float:
+    """A node's moment of inertia: its sphere's, of the material's radius."""
+    return sphere_inertia(material.node_mass, material.radius(top))
+
+
+def cj_limit(material: Material, top: Topology) -> float:
+    """The Configurable Joint's soft linear limit L [m]: the material's, else one spacing."""
+    return top.spacing if material.linear_limit is None else float(material.linear_limit)
+
+
+def cj_limit_coefficients(material: Material, k, c):
+    """The soft limit's spring and damper beyond L: limit_factor times the link's k and c."""
+    return material.limit_factor * k, material.limit_factor * c
+
+
 def model_of(material: Material) -> str:
     """The link model a material's joints realise: "axial", "unity" or "configurable"."""
     return "configurable" if material.joint == "configurable" else material.spring_model
@@ -288,11 +315,10 @@ def configurable_terms(
 ) -> Terms:
     """Linear drive plus soft limit of every Configurable Joint, gradients with respect to
     the anchor error e (see :func:`anchor_error`)."""
-    k, _ = material.link_coefficients(top)
+    k, c = material.link_coefficients(top)
     e = anchor_error(top, positions, quaternions)
-    limit = top.spacing if material.linear_limit is None else material.linear_limit
     drive = linear_drive(e, k, hessian)
-    lim = soft_limit(e, limit, material.limit_factor * k, hessian)
+    lim = soft_limit(e, cj_limit(material, top), cj_limit_coefficients(material, k, c)[0], hessian)
     hess = None if not hessian else drive.hess + lim.hess
     return Terms(drive.energy + lim.energy, drive.grad + lim.grad, hess)
 

@@ -75,18 +75,10 @@ def _points(s: State) -> np.ndarray:
     return np.concatenate([s.node_positions[~s.node_pinned], s.object_poses[:, :3]])
 
 
-def stiffest_link(scene: Scene) -> tuple[float, float]:
-    """The stiffest link's k [N/m] and dt*sqrt(k/m) of a node on it: the step against the
-    fastest spring (above about 1, an explicit or position-based solver under-delivers it)."""
-    k, _ = scene.material.link_coefficients(scene.topology)
-    k_max = float(k.max(initial=scene.material.k))
-    return k_max, scene.dt * math.sqrt(k_max / scene.material.node_mass)
-
-
 def stability_hint(scene: Scene) -> str:
     """Name the likely cause of numerical trouble: the step against the fastest spring, and
     against the strongest damper where that one is beyond the step too."""
-    k_max, omega_dt = stiffest_link(scene)
+    k_max, omega_dt = scene.stiffest_link()
     m = scene.material.node_mass
     _, c = scene.material.link_coefficients(scene.topology)
     c_max = float(c.max(initial=scene.material.c))

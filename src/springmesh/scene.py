@@ -6,6 +6,7 @@ Engines read a Scene and build a simulation from it; nothing here knows PhysX or
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -179,6 +180,14 @@ class Scene:
     def fixed(self) -> np.ndarray:
         """(N,) bool: the nodes held in place."""
         return self.material.fixed_nodes(self.topology) if self.pins is None else self.pins
+
+    def stiffest_link(self) -> tuple[float, float]:
+        """The stiffest link's k [N/m] and dt*sqrt(k/m) of a node on it: the step against the
+        fastest spring (above about 1, an explicit or position-based solver under-delivers
+        it). Engines' diagnostics and rest.stability_hint read it here."""
+        k, _ = self.material.link_coefficients(self.topology)
+        k_max = float(k.max(initial=self.material.k))
+        return k_max, self.dt * math.sqrt(k_max / self.material.node_mass)
 
     def acting_links(self) -> np.ndarray:
         """Indices of the links that can act: all but those between two fixed nodes, which

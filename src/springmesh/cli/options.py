@@ -18,7 +18,7 @@ import typer
 from springmesh import topology as tp
 from springmesh.engines import DEFAULT_ENGINE, ENGINES, make_options
 from springmesh.errors import ParameterError
-from springmesh.material import COLLIDERS, FIXED, JOINTS, SPRING_MODELS
+from springmesh.material import COLLIDERS, FIXED, JOINTS, SPRING_MODELS, Material
 
 
 class Kind(StrEnum):
@@ -53,20 +53,24 @@ TOPOLOGY_OPTIONS: list[tuple[str, Any, Any, str]] = [
     ("diagonal_factor", float, tp.lattice.SQRT2, "Stiffness factor of grid diagonals."),
 ]
 
+# The defaults are the Material's own (read from it, never restated).
+_MAT = Material()
 MATERIAL_OPTIONS: list[tuple[str, Any, Any, str]] = [
-    ("joint", str, "spring", "Joint: " + ", ".join(JOINTS) + "."),
-    ("spring_model", str, "unity", "Spring Joint semantics: " + ", ".join(SPRING_MODELS) + "."),
-    ("k", float, 10.0, "Link stiffness [N/m]."),
-    ("c", float, 1.0, "Link damping [N s/m]."),
-    ("node_mass", float, 0.01, "Node mass [kg]."),
-    ("radius", float | None, None, "Node collider radius [m] (default: the spacing)."),
-    ("friction", float, 0.6, "Node friction."),
-    ("node_gravity", bool, False, "Gravity on the nodes."),
-    ("fixed", str, "perimeter", "Fixed nodes: " + ", ".join(FIXED) + "."),
-    ("freeze_rotation", bool, False, "Lock free nodes' rotation."),
-    ("colliders", str, "all", "Node colliders on " + " or ".join(COLLIDERS) + " layers."),
+    ("joint", str, _MAT.joint, "Joint: " + ", ".join(JOINTS) + "."),
+    ("spring_model", str, _MAT.spring_model,
+     "Spring Joint semantics: " + ", ".join(SPRING_MODELS) + "."),
+    ("k", float, _MAT.k, "Link stiffness [N/m]."),
+    ("c", float, _MAT.c, "Link damping [N s/m]."),
+    ("node_mass", float, _MAT.node_mass, "Node mass [kg]."),
+    ("radius", float | None, _MAT.collider_radius,
+     "Node collider radius [m] (default: the spacing)."),
+    ("friction", float, _MAT.friction, "Node friction."),
+    ("node_gravity", bool, _MAT.node_gravity, "Gravity on the nodes."),
+    ("fixed", str, _MAT.fixed, "Fixed nodes: " + ", ".join(FIXED) + "."),
+    ("freeze_rotation", bool, _MAT.freeze_rotation, "Lock free nodes' rotation."),
+    ("colliders", str, _MAT.colliders, "Node colliders on " + " or ".join(COLLIDERS) + " layers."),
     ("material", list[str] | None, None, "Any other material parameter, KEY=VALUE (repeat)."),
-]
+]  # fmt: skip
 # Command-line names that differ from the Material's field names.
 _MATERIAL_FIELD = {"radius": "collider_radius"}
 

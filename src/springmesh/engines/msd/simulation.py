@@ -120,10 +120,14 @@ class _Bodies:
 
 def _object_body(o: RigidObject) -> tuple:
     if isinstance(o, Box):
-        h = o.half_size
-        moments = [h[1] ** 2 + h[2] ** 2, h[0] ** 2 + h[2] ** 2, h[0] ** 2 + h[1] ** 2]
-        return ct.BOX, h, 0.0, o.mass, o.mass / 3 * np.array(moments)
-    return ct.SPHERE, np.zeros(3), o.radius, o.mass, np.full(3, 0.4 * o.mass * o.radius**2)
+        return ct.BOX, o.half_size, 0.0, o.mass, links.box_inertia(o.mass, o.half_size)
+    return (
+        ct.SPHERE,
+        np.zeros(3),
+        o.radius,
+        o.mass,
+        np.full(3, links.sphere_inertia(o.mass, o.radius)),
+    )
 
 
 def link_runs(links: np.ndarray, built: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -160,7 +164,7 @@ class MsdSimulation:
         n_rot = n if mat.joint == "configurable" and not mat.freeze_rotation else 0
         self._n_rot = n_rot
         node_mass = np.full(n, float(mat.node_mass))
-        inertia = np.full(n_rot, 0.4 * mat.node_mass * self._radius**2)
+        inertia = np.full(n_rot, links.node_inertia(mat, top))
         weight = np.array([0.0, 0.0, -scene.gravity * mat.node_mass])
         self._node_weight = np.tile(weight if mat.node_gravity else np.zeros(3), (n, 1))
         self._external = np.zeros((n, 3))
@@ -195,12 +199,11 @@ class MsdSimulation:
         z = np.zeros(0)
         if mat.joint == "configurable":
             ks, cs = mat.angular_coefficients(top)
-            limit = top.spacing if mat.linear_limit is None else mat.linear_limit
             d0 = np.ascontiguousarray((top.positions[la] - top.positions[lb]).T)  # a from b
+            kl, cl = links.cj_limit_coefficients(mat, k, c)
             joints = kernel.Joints(
                 la, lb, d0, k.copy(), c.copy(), np.full(m, ks), np.full(m, cs),
-                np.full(m, float(limit)), mat.limit_factor * k, mat.limit_factor * c,
-                np.zeros((3, m)), runs,
+                np.full(m, links.cj_limit(mat, top)), kl, cl, np.zeros((3, m)), runs,
             )  # fmt: skip
             springs = kernel.Springs(none_i, none_i, np.zeros((3, 0)), z, z, z, z, no_runs)
             law = kernel.CONFIGURABLE

@@ -168,6 +168,7 @@ def _set_coefficients(model, li, k, c):
     if model.law == CONFIGURABLE:
         j = model.joints
         j.k[li], j.c[li] = k, c
+        # links.cj_limit_coefficients, for k and c as the strain makes them this step
         j.kl[li], j.cl[li] = model.limit_factor * k, model.limit_factor * c
     else:
         model.springs.k[li], model.springs.c[li] = k, c

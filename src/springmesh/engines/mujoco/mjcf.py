@@ -118,7 +118,7 @@ def scene_xml(
     contact = contact_xml(s)
     radius = mat.radius(top)
     m = mat.node_mass
-    inertia = 0.4 * m * radius * radius
+    inertia = links.sphere_inertia(m, radius)
     turn = rotating(scene)
     with_collider = np.ones(top.n_nodes, bool) if mat.colliders == "all" else top.layer == 0
     k, c = mat.link_coefficients(top)
@@ -222,11 +222,12 @@ def scene_xml(
                 f'springlength="0"><site site="node_{a_of[j]}"/><site site="link_{j}"/>'
                 "</spatial>"
             )
-        limit = top.spacing if mat.linear_limit is None else mat.linear_limit
+        limit = links.cj_limit(mat, top)
+        k_limit, _ = links.cj_limit_coefficients(mat, k, c)
         for j in built:  # the soft linear limit, as a spring on |e| beyond the limit
             out.append(
                 f'<spatial group="3" name="link_{j}_limit" '
-                f'stiffness="{_f(mat.limit_factor * k[j])}" '
+                f'stiffness="{_f(k_limit[j])}" '
                 f'springlength="0 {_f(limit)}"><site site="node_{a_of[j]}"/>'
                 f'<site site="link_{j}"/></spatial>'
             )

@@ -146,9 +146,7 @@ class MujocoSimulation:
         for i in self._pin_at:
             dofs = self._v_node[i]
             arm[dofs[:3]] = PIN_ARMATURE * mat.node_mass
-            arm[dofs[3:]] = (
-                PIN_ARMATURE * 0.4 * mat.node_mass * mat.radius(self.scene.topology) ** 2
-            )
+            arm[dofs[3:]] = PIN_ARMATURE * links.node_inertia(mat, self.scene.topology)
         for v in self._v_pad:  # a kinematic box: its 6 dofs do not yield either
             arm[v : v + 6] = PIN_ARMATURE
         m.dof_armature[:] = arm
@@ -167,7 +165,7 @@ class MujocoSimulation:
         damper = self._ten_link if self._ten_damper is None else self._ten_damper
         m.tendon_damping[damper] = self._damping
         if self._ten_limit is not None:
-            m.tendon_stiffness[self._ten_limit] = mat.limit_factor * k * alive
+            m.tendon_stiffness[self._ten_limit] = links.cj_limit_coefficients(mat, k, c)[0] * alive
         if self._ten_angular is not None:
             ks, cs = mat.angular_coefficients(self.scene.topology)
             m.tendon_stiffness[self._ten_angular] = ks * np.repeat(alive, 3)
@@ -353,9 +351,7 @@ class MujocoSimulation:
     def diagnostics(self) -> StepDiagnostics:
         """How far to trust the answer: the stiffest link against MuJoCo's explicit springs
         at its step, and rotating nodes near their hinges' lock (checked when asked)."""
-        from springmesh.rest import stiffest_link
-
-        k_max, _ = stiffest_link(self.scene)
+        k_max, _ = self.scene.stiffest_link()
         h = self.model.opt.timestep
         stiffness = h * float(np.sqrt(k_max / self.scene.material.node_mass))
         warnings = []
@@ -394,7 +390,7 @@ class MujocoSimulation:
         arm = top.positions[top.links[j, 0]] - top.positions[top.links[j, 1]]
         per_link = self._k0[j] * np.einsum("ij,ij->i", arm, arm)
         turning = np.bincount(top.links[j, 1], per_link, minlength=top.n_nodes)
-        inertia = 0.4 * mat.node_mass * mat.radius(top) ** 2
+        inertia = links.node_inertia(mat, top)
         return h * float(np.sqrt(turning[self._free].max(initial=0.0) / inertia))
 
     # -- capabilities ---------------------------------------------------------------------------

@@ -46,7 +46,7 @@ _ZERO3 = np.zeros(3)
 
 
 def _sphere_inertia(m: float, r: float) -> list[float]:
-    return [0.4 * m * r * r] * 3
+    return [links.sphere_inertia(m, r)] * 3
 
 
 class PhysxSimulation:
@@ -145,7 +145,8 @@ class PhysxSimulation:
         d6_springs = self.options.spring_joint == "d6"
         if mat.joint == "configurable":
             ks, cs = mat.angular_coefficients(top)
-            limit = top.spacing if mat.linear_limit is None else mat.linear_limit
+            limit = links.cj_limit(mat, top)
+            kl, cl = links.cj_limit_coefficients(mat, k, c)
         for li in np.flatnonzero(active):
             a, b = (int(x) for x in top.links[li])
             child, parent = self.nodes[a], self.nodes[b]
@@ -179,9 +180,7 @@ class PhysxSimulation:
                 j.set_pose_in_parent(offset)
                 for axis in "xyz":
                     getattr(j, f"set_drive_property_{axis}")(k[li], c[li], mode="force")
-                    getattr(j, f"set_limit_{axis}")(
-                        -limit, limit, mat.limit_factor * k[li], mat.limit_factor * c[li]
-                    )
+                    getattr(j, f"set_limit_{axis}")(-limit, limit, kl[li], cl[li])
                 j.set_drive_property_twist(ks, cs, mode="force")
                 j.set_drive_property_swing(ks, cs, mode="force")
             child.entity.add_component(j)
@@ -194,8 +193,7 @@ class PhysxSimulation:
         if isinstance(o, Box):
             h = o.half_size
             shape = px.PhysxCollisionShapeBox(h.tolist(), m)
-            inertia = [o.mass / 3 * (h[1] ** 2 + h[2] ** 2), o.mass / 3 * (h[0] ** 2 + h[2] ** 2)]
-            inertia.append(o.mass / 3 * (h[0] ** 2 + h[1] ** 2))
+            inertia = links.box_inertia(o.mass, h).tolist()
         else:
             assert isinstance(o, Sphere)
             shape = px.PhysxCollisionShapeSphere(o.radius, m)
@@ -405,9 +403,7 @@ class PhysxSimulation:
     @functools.cached_property
     def diagnostics(self) -> StepDiagnostics:
         """Whether the links are stiffer than PhysX's constraints deliver at this step."""
-        from springmesh.rest import stiffest_link
-
-        _, stiffness = stiffest_link(self.scene)
+        _, stiffness = self.scene.stiffest_link()
         warnings = ()
         if stiffness > 1.0:
             # Measured: 5x the oracle's sag at 3.2 (the Fig. 4 cloth), 26x its D_mean at 376.

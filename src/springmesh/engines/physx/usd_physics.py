@@ -69,7 +69,7 @@ def write_physics(scene, out: str | os.PathLike) -> Path:
     r = mat.radius(top)
     fixed = scene.fixed
     collider = np.ones(top.n_nodes, bool) if mat.colliders == "all" else top.layer == 0
-    inertia = 0.4 * mat.node_mass * r * r
+    inertia = links.node_inertia(mat, top)
     UsdGeom.Scope.Define(stage, "/World/Nodes")
     for i in range(top.n_nodes):  # one prim a node: the USD API's own loop
         node = UsdGeom.Xform.Define(stage, f"/World/Nodes/node_{i}")
@@ -107,7 +107,8 @@ def write_physics(scene, out: str | os.PathLike) -> Path:
     if mat.joint == "configurable":
         ks, cs = mat.angular_coefficients(top)
         per_degree = np.pi / 180.0  # UsdPhysics counts angles in degrees
-        limit = top.spacing if mat.linear_limit is None else mat.linear_limit
+        limit = links.cj_limit(mat, top)
+        k_limit, c_limit = links.cj_limit_coefficients(mat, k, c)
     for j in built:
         a, b = int(a_of[j]), int(b_of[j])
         path = f"/World/Links/link_{j}"
@@ -140,8 +141,8 @@ def write_physics(scene, out: str | os.PathLike) -> Path:
                 lim.CreateHighAttr(float(limit))
                 prim.AddAppliedSchema(f"PhysxLimitAPI:{axis}")
                 for name, value in (
-                    ("stiffness", mat.limit_factor * float(k[j])),
-                    ("damping", mat.limit_factor * float(c[j])),
+                    ("stiffness", float(k_limit[j])),
+                    ("damping", float(c_limit[j])),
                 ):
                     prim.CreateAttribute(f"physxLimit:{axis}:{name}", Sdf.ValueTypeNames.Float).Set(
                         value
