@@ -98,7 +98,7 @@ def simulate(
     mat = setup.material(k, k_interlayer, base)
     opts = engines.precise_options(engine) if options is None else options
     sim = engines.build(Scene(top, mat), engine, opts)
-    if not hasattr(sim, "add_kinematic_box"):
+    if not isinstance(sim, engines.KinematicBodies):
         raise ParameterError("engine", engine, "has no kinematic bodies to indent with")
     half = setup.punch / 2
     touch = float(top.positions[:, 2].max()) + mat.radius(top) + half  # box centre at contact

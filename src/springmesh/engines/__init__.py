@@ -71,12 +71,23 @@ def make_options(name: str, options: EngineOptions | Mapping[str, Any] | None = 
         raise ParameterError("options", type(options).__name__, f"must be {name}'s options")
     if not isinstance(options, Mapping):
         raise ParameterError("options", options, "must be engine options or a mapping")
-    fields = {f.name for f in dataclasses.fields(cls)}
-    for key in options:
+    check_option_names(name, options)
+    return cls(**options)
+
+
+def check_option_names(name: str, options: Mapping[str, Any], label: str | None = None) -> None:
+    """Refuse the first key of ``options`` that is not an option of engine ``name``, naming
+    the options it has; ``label(key)`` is how the caller spells the key ("engine.options.k"
+    in a study file), by default "NAME option"."""
+    fields = [f.name for f in dataclasses.fields(engine_module(name).Options)]
+    for key, value in options.items():
         if key not in fields:
             allowed = ", ".join(sorted(fields)) or "none"
-            raise ParameterError(f"{name} option", key, f"is not an option (options: {allowed})")
-    return cls(**options)
+            if label is None:
+                raise ParameterError(
+                    f"{name} option", key, f"is not an option (options: {allowed})"
+                )
+            raise ParameterError(f"{label}.{key}", value, f"is not an option of {name} ({allowed})")
 
 
 def check_scene(scene: Scene, engine: str = DEFAULT_ENGINE, options: Any = None) -> None:
@@ -143,6 +154,7 @@ __all__ = [
     "available",
     "build",
     "capabilities_of",
+    "check_option_names",
     "check_scene",
     "describe",
     "engine_module",

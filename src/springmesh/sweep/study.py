@@ -275,7 +275,7 @@ def _spec(key: str, v: Any) -> dict[str, Any]:
 
 def resolve_inputs(study: Study, varied: Mapping[str, Any]) -> dict[str, Any]:
     """The base scene with ``varied`` set, every default spelled out (JSON values)."""
-    from springmesh.engines import DEFAULT_ENGINE, ENGINES, engine_module, make_options
+    from springmesh.engines import DEFAULT_ENGINE, ENGINES, check_option_names, make_options
 
     sections = {s: dict(v) for s, v in study.base.items()}
     sections["engine"].setdefault("name", DEFAULT_ENGINE)
@@ -294,13 +294,7 @@ def resolve_inputs(study: Study, varied: Mapping[str, Any]) -> dict[str, Any]:
     if not isinstance(engine["name"], str):
         raise ParameterError("engine.name", engine["name"], "must be one of " + ", ".join(ENGINES))
     check_choice("engine.name", engine["name"], ENGINES)
-    fields = [f.name for f in dataclasses.fields(engine_module(engine["name"]).Options)]
-    for key, value in engine["options"].items():
-        if key not in fields:
-            allowed = ", ".join(fields) or "none"
-            raise ParameterError(
-                f"engine.options.{key}", value, f"is not an option of {engine['name']} ({allowed})"
-            )
+    check_option_names(engine["name"], engine["options"], "engine.options")
     opts = _named("engine.options", lambda: make_options(engine["name"], engine["options"]))
     from springmesh.material import Material
 
