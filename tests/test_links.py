@@ -129,3 +129,21 @@ def test_link_strain_by_model_and_tearing():
     by_force = links.torn(top, sm.Material(spring_model="axial", break_force=0.5), p)
     np.testing.assert_array_equal(by_force, links.static_force(top, mat, p, model="axial") > 0.5)
     assert not links.torn(top, sm.Material(), p).any()
+
+
+def test_the_shared_facts_of_the_builders():
+    from springmesh.material import Material
+    from springmesh.topology import grid
+
+    assert links.sphere_inertia(2.0, 0.5) == pytest.approx(0.2)  # 2/5 m r^2
+    np.testing.assert_allclose(links.box_inertia(6.0, np.full(3, 0.5)), [1.0, 1.0, 1.0])  # m a^2/6
+    np.testing.assert_allclose(links.box_inertia(3.0, [1.0, 0.0, 0.0]), [0.0, 1.0, 1.0])
+    top = grid((4, 4), (2.0, 2.0))
+    assert links.cj_limit(Material(), top) == top.spacing
+    assert links.cj_limit(Material(linear_limit=0.1), top) == 0.1
+    kl, cl = links.cj_limit_coefficients(
+        Material(limit_factor=4.0), np.array([2.0]), np.array([0.5])
+    )
+    assert kl[0] == 8.0 and cl[0] == 2.0
+    m = Material(node_mass=0.5, collider_radius=0.2)
+    assert links.node_inertia(m, top) == pytest.approx(0.4 * 0.5 * 0.04)
