@@ -15,6 +15,7 @@ import numpy as np
 
 from springmesh import engines, measure
 from springmesh.engines import EngineOptions
+from springmesh.engines.protocol import diagnostics_of
 from springmesh.rest import RestCriterion, run_until_rest
 from springmesh.scene import Scene
 
@@ -100,8 +101,8 @@ def run_scene(
         run = run_until_rest(_Observed(sim, on_step), c, stop=_lost_reason)  # type: ignore[arg-type]
     else:
         run = run_until_rest(sim, c, stop=_lost_reason)
-    diagnostics = getattr(sim, "diagnostics", None)
-    diagnostics = diagnostics.to_dict() if diagnostics is not None else None
+    said = diagnostics_of(sim)
+    diagnostics = said.to_dict() if said is not None else None
     reason = run.reason
     # A result the solver cannot fully vouch for says so where the reason is read.
     if diagnostics and diagnostics.get("unconverged_steps"):

@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numpy as np
 
 from springmesh import measure
-from springmesh.engines.protocol import Simulation, State
+from springmesh.engines.protocol import Simulation, State, diagnostics_of
 from springmesh.errors import SimulationError, check_int, check_positive, check_real
 from springmesh.scene import Scene
 
@@ -61,7 +61,8 @@ def check_state(sim: Simulation, explode_speed: float = 1e3) -> float:
     if not (np.isfinite(s.node_positions).all() and math.isfinite(speed)) or (
         speed > explode_speed
     ):
-        said = getattr(getattr(sim, "diagnostics", None), "warnings", ())
+        d = diagnostics_of(sim)
+        said = d.warnings if d is not None else ()
         raise SimulationError(
             f"the simulation blew up at t={s.time:.3f} s (max speed {speed:.3g} m/s): "
             + stability_hint(sim.scene)

@@ -14,6 +14,7 @@ import pytest
 import springmesh as sm
 from springmesh import engines, oracle, rotations
 from springmesh.engines import KinematicBodies, KinematicPaths, RuntimeEdits, State
+from springmesh.engines.protocol import diagnostics_of
 from springmesh.errors import (
     EngineUnavailableError,
     ParameterError,
@@ -222,6 +223,26 @@ def test_missing_package_is_one_clear_error(engine, monkeypatch):
     monkeypatch.setattr(engines, "available", lambda name: False)
     with pytest.raises(EngineUnavailableError, match=engines.engine_module(engine).PACKAGE):
         engines.build(Scene(sm.grid((2, 2))), engine)
+
+
+def test_the_engine_module_provides_what_the_protocol_declares(engine):
+    mod = engines.engine_module(engine)
+    for name in engines.EngineModule.__annotations__:
+        assert hasattr(mod, name), name
+    for name in ("version", "check_scene", "create"):
+        assert callable(getattr(mod, name)), name
+    assert issubclass(mod.Options, engines.EngineOptions)
+    for name in vars(mod):  # an optional attribute the registry does not know is a typo
+        if name.isupper() and name not in ("SUMMARY", "PACKAGE", "CAPABILITIES"):
+            assert name in engines.OPTIONAL or not name.endswith("OPTIONS"), name
+    for v in engines.variants(engine):
+        engines.make_options(engine, v)  # each variant is a valid option set
+    engines.make_options(engine, engines.grasp_options(engine))
+    engines.make_options(engine, engines.precise_options(engine))
+    sim = build(Scene(sm.grid((2, 2))), engine, exact=False)
+    sim.step(1)
+    d = diagnostics_of(sim)
+    assert d is None or (isinstance(d.warnings, tuple) and isinstance(d.to_dict(), dict))
 
 
 def test_unknown_engine_is_refused():

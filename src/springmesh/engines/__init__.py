@@ -7,9 +7,9 @@ An engine is a folder here whose ``__init__`` imports nothing heavy and provides
 - ``version() -> str``, ``CAPABILITIES`` (names from engines.protocol.CAPABILITIES);
 - ``check_scene(scene, options)``: raise UnsupportedSceneError naming what it cannot realise;
 - ``create(scene, options) -> Simulation``: import the engine's package and build;
-- optionally ``VARIANTS`` (option sets that reports compare), ``settings(options) -> str``
-  (what the options mean, in words, for reports) and ``PRECISE_OPTIONS`` (the options a
-  measurement that needs the solver's full precision runs with: calibration).
+- optionally the attributes of ``OPTIONAL`` (option sets that reports compare, the options
+  of precise measurements and of grasps, the options in words), read through ``variants``,
+  ``precise_options``, ``grasp_options`` and ``settings``: nothing else asks for them.
 
 Adding an engine is adding its folder and a line in ``_MODULES``; see docs/architecture.md.
 """
@@ -21,7 +21,7 @@ import importlib
 import importlib.util
 from collections.abc import Mapping
 from types import ModuleType
-from typing import Any
+from typing import Any, Protocol
 
 from springmesh.engines.protocol import (
     CAPABILITIES,
@@ -111,15 +111,53 @@ def build(
     return mod.create(scene, opts)
 
 
+class EngineModule(Protocol):
+    """What an engine's folder module provides (the checklist in docs/architecture.md); the
+    optional attributes are in OPTIONAL, read only through the functions below."""
+
+    SUMMARY: str
+    PACKAGE: str
+    CAPABILITIES: tuple[str, ...]
+    Options: type[EngineOptions]
+
+    def version(self) -> str: ...
+
+    def check_scene(self, scene: Scene, options: Any) -> None: ...
+
+    def create(self, scene: Scene, options: Any) -> Simulation: ...
+
+
+# An engine module's optional attributes and what their absence means: VARIANTS, option sets
+# that reports compare (Fig. 4); PRECISE_OPTIONS, those a precise static measurement needs
+# (calibration); GRASP_OPTIONS, those that hold a cloth by friction (grasps, task envs);
+# settings(options), the options in words for reports.
+OPTIONAL: dict[str, Any] = {"VARIANTS": (), "PRECISE_OPTIONS": {}, "GRASP_OPTIONS": {},
+                            "settings": None}  # fmt: skip
+
+
+def _optional(name: str, attribute: str) -> Any:
+    return getattr(engine_module(name), attribute, OPTIONAL[attribute])
+
+
+def variants(name: str) -> tuple[dict[str, Any], ...]:
+    """The option sets engine ``name`` is compared in (its VARIANTS; () if none)."""
+    return tuple(dict(v) for v in _optional(name, "VARIANTS"))
+
+
+def grasp_options(name: str) -> dict[str, Any]:
+    """The options engine ``name`` holds a cloth by friction with ({} if its defaults do)."""
+    return dict(_optional(name, "GRASP_OPTIONS"))
+
+
 def precise_options(name: str) -> dict[str, Any]:
     """The options engine ``name`` runs a precise static measurement with ({} if it names
     none): what calibration's patch tests use unless told otherwise."""
-    return dict(getattr(engine_module(name), "PRECISE_OPTIONS", {}))
+    return dict(_optional(name, "PRECISE_OPTIONS"))
 
 
 def settings(name: str, options: EngineOptions | Mapping[str, Any] | None = None) -> str:
     """The engine's own words for what ``options`` mean (its optional ``settings``), or ""."""
-    describe_options = getattr(engine_module(name), "settings", None)
+    describe_options = _optional(name, "settings")
     return describe_options(make_options(name, options)) if describe_options else ""
 
 
@@ -144,9 +182,11 @@ __all__ = [
     "CAPABILITIES",
     "DEFAULT_ENGINE",
     "ENGINES",
+    "EngineModule",
     "EngineOptions",
     "KinematicBodies",
     "KinematicPaths",
+    "OPTIONAL",
     "RuntimeEdits",
     "Simulation",
     "State",
@@ -155,6 +195,7 @@ __all__ = [
     "build",
     "capabilities_of",
     "check_option_names",
+    "grasp_options",
     "check_scene",
     "describe",
     "engine_module",
@@ -162,4 +203,5 @@ __all__ = [
     "precise_options",
     "settings",
     "step_along",
+    "variants",
 ]

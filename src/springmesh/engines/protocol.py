@@ -65,6 +65,23 @@ class EngineOptions:
         return dataclasses.asdict(self)
 
 
+@runtime_checkable
+class Diagnostics(Protocol):
+    """What a simulation's optional ``diagnostics`` attribute is (StepDiagnostics, msd's own
+    counts): where the answer is not to be trusted, and everything as a plain dict."""
+
+    @property
+    def warnings(self) -> tuple[str, ...]: ...
+
+    def to_dict(self) -> dict[str, Any]: ...
+
+
+def diagnostics_of(sim: Any) -> Diagnostics | None:
+    """The simulation's diagnostics, or None where its engine keeps none."""
+    d = getattr(sim, "diagnostics", None)
+    return d if isinstance(d, Diagnostics) else None
+
+
 @dataclasses.dataclass(frozen=True)
 class StepDiagnostics:
     """What an engine that steps with a fixed method can say about how far to trust its

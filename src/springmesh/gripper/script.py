@@ -255,9 +255,9 @@ class GraspRun:
 def grasp_options(engine: str, options: dict[str, Any] | None = None) -> dict[str, Any]:
     """The options a grasp runs ``engine`` with: the engine's ``GRASP_OPTIONS`` (what it
     needs to hold a cloth by friction, where its defaults do not), under ``options``."""
-    from springmesh.engines import engine_module
+    from springmesh.engines import grasp_options as engine_grasp_options
 
-    return {**getattr(engine_module(engine), "GRASP_OPTIONS", {}), **(options or {})}
+    return {**engine_grasp_options(engine), **(options or {})}
 
 
 def start_grasp(

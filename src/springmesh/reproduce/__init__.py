@@ -8,7 +8,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from springmesh.engines import DEFAULT_ENGINE, engine_module, make_options
+from springmesh import engines
+from springmesh.engines import DEFAULT_ENGINE, make_options
 from springmesh.io import atomic_write_text
 from springmesh.reproduce.protocol import (
     Case,
@@ -41,7 +42,7 @@ def experiment_inputs(name: str, engine: str, options: Mapping[str, Any]) -> dic
     engine offers for comparison, e.g. PhysX's two profiles)."""
     opts = make_options(engine, options).to_dict()
     if name == "fig4":
-        variants = getattr(engine_module(engine), "VARIANTS", ()) or (opts,)
+        variants = engines.variants(engine) or (opts,)
         return {"runs": [[engine, make_options(engine, v).to_dict()] for v in variants]}
     return {"engine": engine, "options": opts}
 
