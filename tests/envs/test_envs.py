@@ -190,6 +190,14 @@ def test_an_engine_without_runtime_edits_cannot_crumple(monkeypatch):
         small("springmesh/ClothFlatten-v0").reset(seed=0)
 
 
+def test_an_engine_without_kinematic_bodies_is_refused_by_name(monkeypatch):
+    from springmesh.envs import tools
+
+    monkeypatch.setattr(tools, "KinematicBodies", type("Nothing", (), {}))
+    with pytest.raises(UnsupportedSceneError, match="hand is made of kinematic bodies"):
+        small("springmesh/ClothCornerLift-v0").reset(seed=0)
+
+
 def test_cli_lists_and_runs(capsys):
     assert main(["env", "list", "--json"]) == 0
     ids = [r["id"] for r in json.loads(capsys.readouterr().out)]

@@ -77,8 +77,8 @@ def make_options(name: str, options: EngineOptions | Mapping[str, Any] | None = 
 
 def check_option_names(name: str, options: Mapping[str, Any], label: str | None = None) -> None:
     """Refuse the first key of ``options`` that is not an option of engine ``name``, naming
-    the options it has; ``label(key)`` is how the caller spells the key ("engine.options.k"
-    in a study file), by default "NAME option"."""
+    the options it has. ``label``: the prefix the caller spells the key with
+    ("engine.options" in a study file: "engine.options.KEY"); None: "NAME option"."""
     fields = [f.name for f in dataclasses.fields(engine_module(name).Options)]
     for key, value in options.items():
         if key not in fields:
@@ -195,10 +195,10 @@ __all__ = [
     "build",
     "capabilities_of",
     "check_option_names",
-    "grasp_options",
     "check_scene",
     "describe",
     "engine_module",
+    "grasp_options",
     "make_options",
     "precise_options",
     "settings",

@@ -17,10 +17,11 @@ from springmesh.errors import UnsupportedSceneError
 from springmesh.gripper import Gripper, GripperSpec
 
 
-def kinematic(sim: Simulation, task: str) -> KinematicBodies:
+def kinematic(sim: Simulation, tool: str) -> KinematicBodies:
+    """``sim`` as KinematicBodies, or the refusal that names what needed them."""
     if not isinstance(sim, KinematicBodies):
         raise UnsupportedSceneError(
-            f"task {task!r} needs kinematic bodies, which engine {sim.engine!r} does not provide"
+            f"the {tool} is made of kinematic bodies, which engine {sim.engine!r} does not provide"
         )
     return sim
 
@@ -48,7 +49,7 @@ class Hand:
         yaw_speed: float,
         bounds: tuple[np.ndarray, np.ndarray],
     ) -> None:
-        self.sim = kinematic(sim, "cloth")
+        self.sim = kinematic(sim, "hand")
         self.spec, self.grip = spec, grip
         self.hand_speed, self.yaw_speed = hand_speed, yaw_speed
         self.lo, self.hi = bounds
@@ -133,7 +134,7 @@ class Probe:
         bounds: tuple[float, float],
         friction: float,
     ) -> None:
-        self.sim = kinematic(sim, "press")
+        self.sim = kinematic(sim, "probe")
         self.half_size = np.asarray(half_size, float)
         self.position = np.asarray(position, float).copy()
         self.speed, (self.lo, self.hi) = speed, bounds
