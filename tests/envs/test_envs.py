@@ -58,6 +58,15 @@ def test_a_seed_and_the_same_actions_give_bit_identical_observations(env_id):
     assert a[0].tobytes() != c[0].tobytes()  # the seed draws the start
 
 
+def test_a_calibrated_preset_names_the_material():
+    env = small("springmesh/ClothCornerLift-v0", material="cotton")
+    env.reset(seed=0)
+    m = env.scene.material
+    assert m.k != 50.0 and m.node_gravity and m.fixed == "none"  # cotton's, on the ground
+    obs, *_ = env.step(np.zeros(5))
+    assert np.isfinite(obs).all()
+
+
 def test_randomised_material_is_drawn_per_reset_within_its_range():
     env = small("springmesh/ClothCornerLift-v0", randomize={"k": (30.0, 80.0)})
     ks = []
