@@ -219,6 +219,25 @@ def test_unsupported_scene_is_refused_before_building(engine, monkeypatch):
         engines.build(Scene(sm.grid((2, 2))), engine)
 
 
+# What each engine really refuses, and the words it names it with (a new engine adds its own).
+REFUSALS = {
+    "physx": (dict(strain_stiffening=1.0), "strain-dependent"),
+    "msd": (dict(bounciness=0.5), "bounciness"),
+    "mujoco": (dict(bounciness=0.5), "bounciness"),
+}
+
+
+def test_an_engines_own_refusal_names_what_and_comes_before_building(engine, monkeypatch):
+    material, words = REFUSALS[engine]
+    scene = Scene(sm.grid((2, 2)), sm.Material(**material))
+    mod = engines.engine_module(engine)
+    monkeypatch.setattr(mod, "create", lambda *a: pytest.fail("built a scene it refuses"))
+    with pytest.raises(UnsupportedSceneError, match=words):
+        engines.check_scene(scene, engine)
+    with pytest.raises(UnsupportedSceneError, match=words):
+        engines.build(scene, engine)
+
+
 def test_missing_package_is_one_clear_error(engine, monkeypatch):
     monkeypatch.setattr(engines, "available", lambda name: False)
     with pytest.raises(EngineUnavailableError, match=engines.engine_module(engine).PACKAGE):
