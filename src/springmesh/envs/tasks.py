@@ -43,7 +43,7 @@ RADIUS_PER_SPACING = 0.2  # node sphere radius / spacing (0.01 m on the demo's 0
 CRUMPLE_SPEED = 1.0  # [m/s] of the node that ClothFlatten's reset carries
 CRUMPLE_SETTLE = 100  # physics steps the dropped cloth falls and settles
 CRUMPLE_TRIES = 5
-# Fold and Flatten's cloth: the demo cloth's bending (k r^2 = 0.125 N m/rad) springs a fold or
+# Fold and Flatten's cloth: the demo cloth's bending (k r^2 = 5e-3 N m/rad) springs a fold or
 # a crumple back open within a second; at 1e-4 N m/rad they stay.
 LIMP = {"angular_stiffness": 1e-4}
 SUCCESS_BONUS = 5.0  # added on the step that succeeds
