@@ -686,3 +686,27 @@ def test_study_and_curve_files_are_capped_like_topology_files(tmp_path, capsys, 
     (tmp_path / "bin.toml").write_bytes(b"\xff\xfe[material]")
     _one_line_exit_2(capsys, ["sweep", str(tmp_path / "bin.toml"), "--out", str(tmp_path / "o")],
                      "not a text (UTF-8 TOML) file")  # fmt: skip
+
+
+_ENV_SETTING = st.tuples(
+    st.just("--set"),
+    st.builds("{}={}".format,
+              st.sampled_from(["friction", "horizon", "action_repeat", "keypoints", "squeeze",
+                               "hand_speed", "lift", "gripper", "obs_mode", "material", "nope"]),
+              st.one_of(_NUM, _WORD, st.sampled_from(['"cotton"', '{"k": -1}', "[1, 2]"]))),
+)  # fmt: skip
+_ENV_OPTION = st.one_of(
+    _ENV_SETTING,
+    st.tuples(st.sampled_from(["--policy"]), st.sampled_from(["scripted", "random", "ppo"])),
+    st.tuples(st.sampled_from(["--num-envs", "--seed"]), st.integers(-2, 3).map(str)),
+)
+
+
+@settings(max_examples=int(os.environ.get("SPRINGMESH_FUZZ_EXAMPLES", "25")))
+@given(st.sampled_from(["ClothCornerLift", "ClothFold", "PadPress", "Nope"]),
+       st.lists(_ENV_OPTION, max_size=3))  # fmt: skip
+def test_env_run_property(env_id, options):
+    # A short episode on a small scene; what the options add must still run or be refused.
+    base = ["env", "run", env_id, "--episodes", "1", "--set", "cells=[3,3]"]
+    args = base + [x for o in options for x in o] + ["--set", "horizon=2"]
+    _exit_0_json_or_one_line_exit_2(args)

@@ -35,6 +35,7 @@ def run_episodes(
     env_id = resolve_id(env_id)
     episodes = check_int("episodes", episodes, 1)
     num_envs = check_int("num_envs", num_envs, 1)
+    seed = check_int("seed", seed, 0)  # Gymnasium's seeds are non-negative
     kwargs = dict(settings or {})
     if video is not None:
         kwargs["render_mode"] = "rgb_array"
