@@ -309,6 +309,17 @@ def test_an_experiment_that_blows_up_is_reported_and_the_others_go_on(monkeypatc
     assert "| x | blew up | 0.25 |" in tables.fig4(f4)
 
 
+def test_an_engines_report_note_is_said_where_it_ran():
+    def f4(*engines):
+        runs = [{"label": e, "engine": e, "spring": {"final": 0.1},
+                 "configurable": {"final": 0.2}} for e in engines]  # fmt: skip
+        return tables.fig4({"cells": 2, "size": 1.0, "k": 1.0, "c": 1.0, "runs": runs})
+
+    note = "Under PGS with 6 iterations"
+    assert note in f4("physx", "msd") and f4("physx", "physx").count(note) == 1
+    assert note not in f4("msd", "mujoco")
+
+
 def test_several_engine_variants_make_one_report_with_a_column_each(tmp_path):
     from springmesh.engines import make_options
 

@@ -130,9 +130,10 @@ class EngineModule(Protocol):
 # An engine module's optional attributes and what their absence means: VARIANTS, option sets
 # that reports compare (Fig. 4); PRECISE_OPTIONS, those a precise static measurement needs
 # (calibration); GRASP_OPTIONS, those that hold a cloth by friction (grasps, task envs);
+# REPORT_NOTES, what a report says under an experiment's table when the engine ran it;
 # settings(options), the options in words for reports.
 OPTIONAL: dict[str, Any] = {"VARIANTS": (), "PRECISE_OPTIONS": {}, "GRASP_OPTIONS": {},
-                            "settings": None}  # fmt: skip
+                            "REPORT_NOTES": {}, "settings": None}  # fmt: skip
 
 
 def _optional(name: str, attribute: str) -> Any:
@@ -147,6 +148,11 @@ def variants(name: str) -> tuple[dict[str, Any], ...]:
 def grasp_options(name: str) -> dict[str, Any]:
     """The options engine ``name`` holds a cloth by friction with ({} if its defaults do)."""
     return dict(_optional(name, "GRASP_OPTIONS"))
+
+
+def report_note(name: str, experiment: str) -> str:
+    """What the report says under ``experiment``'s table when engine ``name`` ran it ("")."""
+    return str(_optional(name, "REPORT_NOTES").get(experiment, ""))
 
 
 def precise_options(name: str) -> dict[str, Any]:
@@ -201,6 +207,7 @@ __all__ = [
     "grasp_options",
     "make_options",
     "precise_options",
+    "report_note",
     "settings",
     "step_along",
     "variants",

@@ -525,13 +525,12 @@ def fig4(f4: dict[str, Any], plot: str = "fig4_tip_sag.png") -> str:
         ),
         "",
     ]
-    if f4["runs"] and all(run["engine"] == "physx" for run in f4["runs"]):
-        md += [
-            "Under PGS with 6 iterations a stiff, heavily damped joint delivers only part "
-            "of its stiffness (docs/engine.md), which hides most of the CJ's bending "
-            "stiffness; TGS with 32 iterations shows it.",
-            "",
-        ]
+    from springmesh.engines import ENGINES, report_note
+
+    for engine in dict.fromkeys(run["engine"] for run in f4["runs"]):  # each engine once
+        # a stored result may name an engine this version no longer has: no note for it
+        if engine in ENGINES and (note := report_note(engine, "fig4")):
+            md += [note, ""]
     md += [f"![tip sag]({plot})", ""]
     return _lines(*md)
 

@@ -20,6 +20,12 @@ VARIANTS: tuple[dict, ...] = ({"profile": "unity"}, {"profile": "accurate"})
 
 
 PRECISE_OPTIONS = {"profile": "accurate"}  # the most solver iterations it offers
+# What the report says under an experiment's table when this engine ran it.
+REPORT_NOTES = {
+    "fig4": "Under PGS with 6 iterations a stiff, heavily damped joint delivers only part of "
+    "its stiffness (docs/engine.md), which hides most of the CJ's bending stiffness; TGS "
+    "with 32 iterations shows it.",
+}
 
 
 @dataclasses.dataclass(frozen=True)
