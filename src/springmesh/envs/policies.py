@@ -34,14 +34,12 @@ def hand_action(env: SpringmeshEnv, target: np.ndarray, yaw: float, opening: flo
 
 class PickPlace:
     """Grasp ``node``, lift it ``lift`` above where it was, carry it to ``place`` (x, y) and set
-    it down at ``place_height``, open and rise: hand targets, each held until reached.
-    ``path``: the carry's waypoints instead of straight up and across (a fold's arc)."""
+    it down at ``place_height``, open and rise: hand targets, each held until reached."""
 
     def __init__(self, env: SpringmeshEnv, node: int, place: np.ndarray, lift: float,
-                 place_height: float, yaw: float | None = None,
-                 path: list[np.ndarray] | None = None) -> None:  # fmt: skip
+                 place_height: float, yaw: float | None = None) -> None:  # fmt: skip
         self.node, self.place = node, np.asarray(place, float)[:2]
-        self.lift, self.place_height, self.path = lift, place_height, path
+        self.lift, self.place_height = lift, place_height
         p = env.sim.state().node_positions[node]
         self.yaw = diagonal_yaw(p, env.task.centre) if yaw is None else yaw
         self.phase = 0
@@ -50,12 +48,12 @@ class PickPlace:
 
     def _plan(self, p: np.ndarray) -> list[tuple[np.ndarray | None, float]]:
         down = np.r_[self.place, self.place_height]
-        carry = self.path or [p + [0.0, 0.0, self.lift], np.r_[self.place, p[2] + self.lift]]
         return [
             (p + [0.0, 0.0, 0.05], OPEN),  # above the node, open
             (p, OPEN),  # down to it
             (None, CLOSE),  # close on it where the hand is
-            *[(np.asarray(w, float), CLOSE) for w in carry],
+            (p + [0.0, 0.0, self.lift], CLOSE),  # lift
+            (np.r_[self.place, p[2] + self.lift], CLOSE),  # carry
             (down, CLOSE),  # set down
             (None, OPEN),  # let go
             (down + [0.0, 0.0, 0.08], OPEN),  # rise
