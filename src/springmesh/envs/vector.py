@@ -1,9 +1,10 @@
 """A native vector env: N scenes of one task stepped together, parallel over cores.
 
 Each env step runs every scene's ``action_repeat`` physics steps on ``workers`` threads, each
-thread a contiguous share of the scenes (as ``springmesh.Batch`` does). msd releases Python's
-GIL inside each compiled step, so the physics of different scenes runs on different cores;
-the glue between steps (the tools' targets, observations, rewards) is Python and takes turns.
+thread every workers-th scene (``batch.Workers``, as ``springmesh.Batch`` does). msd releases
+Python's GIL inside each compiled step, so the physics of different scenes runs on different
+cores; the glue between steps (the tools' targets, observations, rewards) is Python and takes
+turns.
 Arrays are (num_envs, ...); infos follow Gymnasium's vector convention (a "_key" mask beside
 each key). ``autoreset_mode``: "next_step" (Gymnasium's default), "same_step" (the final
 observation in ``info["final_obs"]``) or "disabled" (``reset(options={"reset_mask": m})``).
@@ -11,8 +12,6 @@ observation in ``info["final_obs"]``) or "disabled" (``reset(options={"reset_mas
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import gymnasium as gym
@@ -20,6 +19,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
+from springmesh.batch import Workers
 from springmesh.errors import ParameterError, check_int
 
 MAX_ENVS = 4096
@@ -51,12 +51,12 @@ class SpringmeshVectorEnv(gym.vector.VectorEnv):
         n = check_int("num_envs", num_envs, 1)
         if n > MAX_ENVS:
             raise ParameterError("num_envs", num_envs, f"must be at most {MAX_ENVS}")
-        w = (os.cpu_count() or 1) if workers is None else check_int("workers", workers, 1)
+        self._workers = Workers(workers, n)  # refused before any scene is built
+        self.workers = self._workers.count
         self.mode = _mode(autoreset_mode)
         first = make_env(env_id, **kwargs)  # refuses bad settings before N are built
         self.envs = [first] + [make_env(env_id, **kwargs) for _ in range(n - 1)]
         self.num_envs = n
-        self.workers = min(w, n)
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
         self.observation_space = batch_space(first.observation_space, n)
@@ -64,23 +64,8 @@ class SpringmeshVectorEnv(gym.vector.VectorEnv):
         self.render_mode = first.render_mode
         self.metadata = {**first.metadata, "autoreset_mode": self.mode}
         self.spec = None
-        self._pool = ThreadPoolExecutor(self.workers) if self.workers > 1 else None
-        self._shares = [list(range(n))[i :: self.workers] for i in range(self.workers)]
         self._needs_reset = np.zeros(n, bool)
         self._obs = np.zeros(self.observation_space.shape, self.observation_space.dtype)
-
-    def _map(self, work) -> list[Any]:
-        """work(i) for every scene, on the workers; results in scene order."""
-        if self._pool is None:
-            return [work(i) for i in range(self.num_envs)]
-        out: list[Any] = [None] * self.num_envs
-
-        def run(share: list[int]) -> None:
-            for i in share:
-                out[i] = work(i)
-
-        list(self._pool.map(run, self._shares))
-        return out
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -99,7 +84,7 @@ class SpringmeshVectorEnv(gym.vector.VectorEnv):
             mask = np.asarray(mask)
             if mask.dtype != bool or mask.shape != (self.num_envs,):
                 raise ParameterError("reset_mask", mask, f"must be {self.num_envs} booleans")
-        results = self._map(
+        results = self._workers.map(
             lambda i: self.envs[i].reset(seed=seeds[i], options=options) if mask[i] else None
         )
         obs, infos = self._obs, {}
@@ -135,7 +120,7 @@ class SpringmeshVectorEnv(gym.vector.VectorEnv):
                 info = {**info, **final}
             return o, r, term, trunc, info
 
-        results = self._map(one)
+        results = self._workers.map(one)
         n = self.num_envs
         rewards, terms, truncs = np.zeros(n), np.zeros(n, bool), np.zeros(n, bool)
         infos: dict[str, Any] = {}
@@ -156,6 +141,4 @@ class SpringmeshVectorEnv(gym.vector.VectorEnv):
     def close_extras(self, **kwargs: Any) -> None:
         for env in self.envs:
             env.close()
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        self._workers.close()
