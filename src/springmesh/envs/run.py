@@ -43,14 +43,17 @@ def run_episodes(
     records: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     steps = 0
+    if num_envs == 1:
+        env = make_env(env_id, **kwargs)
+    else:
+        vec = make_vector_env(env_id, num_envs, workers=workers, **kwargs)
     try:
         if video is not None:
             from springmesh.viewer.render import VideoWriter
 
-            first = make_env(env_id, **kwargs)  # for its frame rate; checks the settings too
-            writer = VideoWriter(Path(video), first.metadata["render_fps"])
+            fps = (env if num_envs == 1 else vec).metadata["render_fps"]
+            writer = VideoWriter(Path(video), fps)
         if num_envs == 1:
-            env = make_env(env_id, **kwargs)
             for e in range(episodes):
                 env.reset(seed=seed + e)
                 pol = make_policy(policy, env, seed + e)
@@ -65,12 +68,12 @@ def run_episodes(
                 records.append(_record(info, total, env.steps))
             env.close()
         else:
-            steps = _run_vector(make_vector_env(env_id, num_envs, workers=workers, **kwargs),
-                                policy, episodes, seed, writer, records)  # fmt: skip
+            steps = _run_vector(vec, policy, episodes, seed, writer, records)
         wall = time.perf_counter() - t0
     except BaseException:
         if writer is not None:
             writer.abort()
+        (env if num_envs == 1 else vec).close()
         raise
     if writer is not None:
         writer.close()
