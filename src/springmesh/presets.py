@@ -56,14 +56,23 @@ def _paper_bed() -> Setup:
     )
 
 
-def _cloth() -> Setup:
+def free_cloth(material: str, spacing: float, radius: float) -> dict[str, Any]:
+    """The Material fields of a calibrated preset's cloth (``springmesh calibrate --list``) on
+    a grid of ``spacing``, lying free on the ground: nothing fixed, gravity on its nodes,
+    contact spheres of ``radius``, friction 0.6. The ``cloth`` set-up and the cloth task
+    environments are made this way."""
     from springmesh.calibration import PRESETS, calibrate
 
+    p = PRESETS[check_choice("material", material, tuple(PRESETS))]
+    cal = calibrate(p.target, "grid", spacing, joint=p.joint)
+    return {**cal.material, "fixed": "none", "node_gravity": True,
+            "collider_radius": radius, "friction": 0.6}  # fmt: skip
+
+
+def _cloth() -> Setup:
     spacing = 0.02
-    cal = calibrate(PRESETS["cotton"].target, "grid", spacing, joint="configurable")
     radius = spacing / 4
-    material = dict(cal.material)
-    material.update(fixed="none", node_gravity=True, collider_radius=radius, friction=0.6)
+    material = free_cloth("cotton", spacing, radius)
     return Setup(
         "cloth",
         "a free 40 x 40 cm cotton cloth on the ground (calibrated: E t = 2 kN/m, 200 g/m^2)",

@@ -118,14 +118,9 @@ class ClothTask(Task):
         base = Material(**{**CLOTH, **self.material_defaults}, collider_radius=r)
 
         def calibrated(name: str) -> Material:
-            from springmesh.calibration import PRESETS, calibrate
+            from springmesh.presets import free_cloth
 
-            p = PRESETS[name]
-            cal = calibrate(p.target, "grid", spacing, joint=p.joint)
-            return Material().replace(**{
-                **cal.material, "fixed": "none", "node_gravity": True, "collider_radius": r,
-                "friction": CLOTH["friction"],
-            })  # fmt: skip
+            return Material().replace(**free_cloth(name, spacing, r))
 
         material = _material(base, cfg.material, calibrated)
         if cfg.friction is not None:
