@@ -13,5 +13,5 @@ if [ $# -eq 0 ]; then
 else
     .uv/bin/uv lock $(printf -- '--upgrade-package %s ' "$@") --python "${PYTHON:-python3}"
 fi
-.uv/bin/uv sync --quiet --locked --extra test --python "${PYTHON:-python3}"
+.uv/bin/uv sync --quiet --locked --extra test --extra grippers --python "${PYTHON:-python3}"
 echo "uv.lock refreshed; now: bash scripts/test.sh, then commit uv.lock" >&2

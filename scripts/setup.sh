@@ -31,5 +31,5 @@ if [ "${1:-}" = --uv-only ]; then exit 0; fi
 # Never download a Python of uv's own: use the one found above. --locked: refuse a lock that
 # no longer matches pyproject.toml (run scripts/lock.sh).
 export UV_PYTHON_DOWNLOADS=never
-.uv/bin/uv sync --quiet --locked --extra test --python "$PY"
+.uv/bin/uv sync --quiet --locked --extra test --extra grippers --python "$PY"
 bash scripts/setup_browser.sh

@@ -10,9 +10,9 @@ export UV_PYTHON_DOWNLOADS=never
 PY=${PYTHON:-python3}
 rm -rf .venv-latest
 .uv/bin/uv venv --quiet --python "$PY" .venv-latest
-.uv/bin/uv pip install --quiet --python .venv-latest/bin/python --upgrade -e ".[test]"
+.uv/bin/uv pip install --quiet --python .venv-latest/bin/python --upgrade -e ".[test,grippers]"
 echo "newest releases that differ from uv.lock:"
-.uv/bin/uv export --quiet --frozen --extra test --no-hashes --no-emit-project \
+.uv/bin/uv export --quiet --frozen --extra test --extra grippers --no-hashes --no-emit-project \
     | grep -E '^[A-Za-z0-9_.-]+==' | sed 's/ .*//' | sort -f >.venv-latest/locked.txt
 .uv/bin/uv pip freeze --python .venv-latest/bin/python --exclude-editable | sort -f \
     >.venv-latest/latest.txt

@@ -26,12 +26,16 @@ from springmesh.rotations import quat_about
 from tests.helpers import PlainSimulation
 
 
-def test_presets_match_the_originals_data_sheets():
-    got = {n: (s.stroke_min, s.stroke_max, s.speed_min, s.speed_max) for n, s in PRESETS.items()}
+def test_presets_match_the_data_sheets():
+    got = {
+        n: (s.stroke_min, s.stroke_max, s.speed_min, s.speed_max, s.force_min, s.force_max)
+        for n, s in PRESETS.items()
+    }
     assert got == {
-        "robotiq-2f85": (0.0, 0.085, 0.020, 0.150),
-        "onrobot-rg2": (0.0, 0.100, 0.055, 0.180),
-        "abb-smart": (0.0, 0.050, 0.005, 0.025),
+        "robotiq-2f85": (0.0, 0.085, 0.020, 0.150, 20.0, 235.0),
+        "onrobot-rg2": (0.0, 0.100, 0.055, 0.180, 3.0, 40.0),
+        "abb-smart": (0.0, 0.050, 0.005, 0.025, 0.0, 20.0),
+        "franka-hand": (0.0, 0.080, 0.010, 0.100, 0.0, 140.0),
     }
     assert tuple(PRESETS) == GRIPPERS
     with pytest.raises(ParameterError, match="gripper"):
@@ -48,7 +52,7 @@ def test_commands_outside_the_spec_are_refused(field, value):
 
 
 def test_fingers_move_at_the_commanded_speed_and_pads_follow_the_hand():
-    spec = preset("abb-smart")
+    spec = PRESETS["abb-smart"]  # the box pads (the model's: tests/test_gripper_models.py)
     yaw = math.radians(30)
     g = Gripper(spec, position=(1.0, 2.0, 0.5), quaternion=quat_about([0, 0, 1], yaw))
     g.command(0.01, speed=0.02)
@@ -133,8 +137,9 @@ def test_grasp_lifts_the_corner_by_friction_and_opening_drops_it(name):
     np.testing.assert_allclose(
         sim.kinematic_poses()[run.pads, :3], run.gripper.pad_positions(), atol=1e-5
     )
-    q = sim.kinematic_poses()[run.pads, 3:]  # the hand's orientation (q and -q are one)
-    np.testing.assert_allclose(np.abs(q @ run.gripper.quaternion), 1.0, atol=1e-5)
+    q = sim.kinematic_poses()[run.pads, 3:]  # the pads' orientations (q and -q are one)
+    want = run.gripper.pad_poses()[1]
+    np.testing.assert_allclose(np.abs(np.sum(q * want, axis=1)), 1.0, atol=1e-5)
     # Lifted while held; back on the ground once the gripper has opened.
     lifted = max(z for phase, z in held.heights if phase == "rotate")
     assert lifted > 0.08
@@ -172,8 +177,9 @@ def test_grasp_command_writes_video_and_json(tmp_path, capsys):
     assert d["gripper"] == "onrobot-rg2"
     assert (d["engine"], d["options"]) == (
         "physx",
-        {"profile": "unity", "spring_joint": "distance"},
+        {"profile": "accurate", "spring_joint": "distance"},  # its GRASP_OPTIONS
     )
+    assert d["grip_force"] == 20.0 and d["grip_force_reached"] is True
     for key in ("lift_commanded", "lift_achieved", "slip", "peak_contact_force"):
         assert isinstance(d[key], float)
     assert d["lift_achieved"] >= 0.8 * d["lift_commanded"]

@@ -33,6 +33,13 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     return rotation(np.asarray(q, float).reshape(-1, 4)).as_matrix().reshape(-1, 3, 3)
 
 
+def quat_from_matrix(r: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices to (..., 4) quaternions (w, x, y, z), w >= 0."""
+    r = np.asarray(r, float)
+    q = Rotation.from_matrix(r.reshape(-1, 3, 3)).as_quat(canonical=True, scalar_first=True)
+    return q.reshape(r.shape[:-2] + (4,))
+
+
 def slerp(q0: Sequence[float], q1: Sequence[float], s: float) -> np.ndarray:
     """Spherical interpolation from q0 (s = 0) to q1 (s = 1), the short way round."""
     return Slerp([0.0, 1.0], Rotation.concatenate([rotation(q0), rotation(q1)]))(s).as_quat(

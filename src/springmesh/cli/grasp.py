@@ -1,4 +1,5 @@
-"""The scripted grasp, headless: springmesh grasp."""
+"""The scripted grasp, headless (springmesh grasp), and the grippers it can use
+(springmesh grippers)."""
 
 from pathlib import Path
 from typing import Annotated, Any
@@ -22,6 +23,13 @@ def grasp(
     finger_speed: Annotated[
         float | None,
         typer.Option(help="Finger speed [m/s] (default: the gripper's maximum)."),
+    ] = None,
+    grip_force: Annotated[
+        float | None,
+        typer.Option(
+            help="Grip force [N]: the fingers close until the pads squeeze with it, then hold "
+            "it (within the gripper's range, `springmesh grippers`; default 20 N)."
+        ),
     ] = None,
     cells: Annotated[tuple[int, int], typer.Option(help="Cloth cells per side.")] = (10, 10),
     size: Annotated[tuple[float, float], typer.Option(help="Cloth size [m].")] = (0.5, 0.5),
@@ -63,7 +71,10 @@ def grasp(
 
         check_usd_path(usd, "usd")
     opts = checked_engine_options(engine, grasp_options(engine, engine_opts))
-    run = start_grasp(spec, lift, finger_speed, engine, opts, scene=cloth_scene(cells, size, k=k))
+    if grip_force is not None:
+        spec.check_force(grip_force)  # refused before the cloth is built
+    scene = cloth_scene(cells, size, k=k)
+    run = start_grasp(spec, lift, finger_speed, engine, opts, scene=scene, grip_force=grip_force)
     recorder = None
     if usd is not None:
         from springmesh.io.usd import Recorder
@@ -89,5 +100,37 @@ def grasp(
     emit(data, as_json, f"grasp ({spec.name})")
 
 
+def grippers(
+    as_json: Annotated[bool, typer.Option("--json", help="JSON on stdout.")] = False,
+) -> None:
+    """The grippers: each one's model (source file, package and version, license) or its
+    box-pad preset, its stroke [m], speed [m/s], grip force range [N] and pads."""
+    from springmesh.gripper import GRIPPERS, preset
+
+    rows = [preset(name).describe() for name in GRIPPERS]
+    if as_json:
+        emit(rows, True)
+        return
+    span = lambda v, scale, unit: f"{v[0] * scale:.3g}-{v[1] * scale:.4g} {unit}"  # noqa: E731
+    emit(
+        [
+            {
+                "name": r["name"],
+                "source": Path(r["source"]).name if "source" in r else "- (data sheet)",
+                "package": f"{r['package']} {r['version']}" if "package" in r else "-",
+                "license": r.get("license", "-"),
+                "stroke": span(r["stroke"], 1000, "mm"),
+                "speed": span(r["speed"], 1000, "mm/s"),
+                "force": span(r["force"], 1, "N"),
+                "pads": r["pads"],
+            }
+            for r in rows
+        ],
+        False,
+        "grippers",
+    )
+
+
 def register(app: typer.Typer) -> None:
     app.command()(grasp)
+    app.command()(grippers)

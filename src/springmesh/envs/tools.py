@@ -26,6 +26,16 @@ def kinematic(sim: Simulation, tool: str) -> KinematicBodies:
     return sim
 
 
+def _yaw_times(q: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(S, 4) yaw quaternions (w, 0, 0, z) times (S, 2, 4) quaternions: the pads' world
+    orientations, in arrays (the Hamilton product with x = y = 0)."""
+    w, z = q[:, None, 0:1], q[:, None, 3:4]
+    pw, px, py, pz = (p[..., i : i + 1] for i in range(4))
+    return np.concatenate(
+        [w * pw - z * pz, w * px - z * py, w * py + z * px, w * pz + z * pw], axis=-1
+    )
+
+
 class Hand:
     """A gripper pointing down, moved by rates: translation (3), yaw (1), and an opening command.
 
@@ -60,10 +70,9 @@ class Hand:
         self.yaw_rate = 0.0
         self.opening_rate = 0.0
         self.pads = [
-            self.sim.add_kinematic_box(spec.pad_half_size, p, self.gripper.quaternion,
-                                       spec.pad_friction, f"pad_{i}")
-            for i, p in enumerate(self.gripper.pad_positions())
-        ]  # fmt: skip
+            self.sim.add_kinematic_box(h, p, q, spec.pad_friction, f"pad_{i}")
+            for i, (h, p, q) in enumerate(self.gripper.pad_boxes())
+        ]
 
     def _quat(self) -> np.ndarray:
         return np.array([math.cos(self.yaw / 2), 0.0, 0.0, math.sin(self.yaw / 2)])
@@ -86,11 +95,15 @@ class Hand:
         yaw = self.yaw + w * dt * i
         gap = g.target - g.opening
         opening = g.opening + math.copysign(1.0, gap) * np.minimum(abs(gap), g.speed * dt * i)
-        reach = (opening / 2 + self.spec.pad_size[0] / 2)[:, None]
-        axis = np.stack([np.cos(yaw), np.sin(yaw), np.zeros(steps)], axis=1)
-        pads = np.stack([centre + reach * axis, centre - reach * axis], axis=1)
+        local, local_q = self.spec.table.pads(opening)  # (steps, 2, 3), (steps, 2, 4)
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        pads = centre[:, None] + np.stack(
+            [c * local[..., 0] - s * local[..., 1], s * local[..., 0] + c * local[..., 1],
+             local[..., 2]], axis=-1,
+        )  # fmt: skip
         zero = np.zeros(steps)
         q = np.stack([np.cos(yaw / 2), zero, zero, np.sin(yaw / 2)], axis=1)
+        pad_q = _yaw_times(q, local_q)
         last_centre = centre[-2] if steps > 1 else g.position
         last_opening = opening[-2] if steps > 1 else g.opening
         self.velocity = (centre[-1] - last_centre) / dt
@@ -99,7 +112,7 @@ class Hand:
         self.yaw = math.remainder(float(yaw[-1]), math.tau)
         # finite by construction: set directly, not through set_pose's checks
         g.position, g.opening, g.quaternion = centre[-1].copy(), float(opening[-1]), q[-1].copy()
-        return pads, np.repeat(q[:, None], 2, axis=1)
+        return pads, pad_q
 
     def observation(self) -> np.ndarray:
         g = self.gripper

@@ -116,6 +116,12 @@ class GraspResult:
     slip: float  # the node's motion relative to the hand over lift and rotate
     peak_contact_force: float  # largest contact force on one pad
     hold_contact_force: float  # mean pad contact force while lifted
+    grip_force: float | None  # the commanded grip force (None: the pads closed to a width)
+    hold_grip_force: float  # mean force the pads squeezed with while lifted (Gripper.squeeze)
+    # The grip force held while lifted within 10 % of the command (None: closed to a width).
+    # False: the engine's contact could not squeeze the node that hard and let it go (docs/
+    # grippers.md: PhysX's PGS).
+    grip_force_reached: bool | None
     drop_height: float  # the node's height above its start after release and retreat
     released: bool  # the node fell back after opening (drop_height < lift / 4)
     sim_time: float
@@ -124,6 +130,9 @@ class GraspResult:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+GRIPPING = ("close", "lift", "rotate")  # the phases a grip force holds through
 
 
 class GraspRun:
@@ -138,6 +147,8 @@ class GraspRun:
         lift: float = 0.10,
         squeeze: float = 0.3,
         finger_speed: float | None = None,
+        grip_force: float | None = None,
+        to_width: bool = False,
         **sequence_options: Any,
     ) -> None:
         if not isinstance(sim, KinematicBodies):
@@ -161,14 +172,33 @@ class GraspRun:
             lift=lift, finger_speed=finger_speed, **sequence_options,
         )  # fmt: skip
         self.lift = float(lift)
+        # The fingers close until the pads squeeze with the grip force (the spec's default
+        # unless told), then hold it; the planned width only times the phase, and the
+        # narrowest they may go is the stroke's end. ``to_width``: they close to the width
+        # that squeezes the node by ``squeeze`` instead, and the force is what each engine's
+        # contact makes of it (the demo before grip forces).
+        if to_width:
+            if grip_force is not None:
+                raise ParameterError("grip_force", grip_force, "must be None with to_width")
+            self.grip_force = None
+        else:
+            self.grip_force = spec.check_force(
+                spec.default_force if grip_force is None else grip_force
+            )
+        if self.grip_force is not None:
+            self.phases = [
+                dataclasses.replace(ph, opening=spec.stroke_min) if ph.name in GRIPPING else ph
+                for ph in self.phases
+            ]
         first = self.phases[0]
         self.start = dataclasses.replace(first, name="start", duration=0.0)
         self.gripper = Gripper(spec, first.position, first.quaternion, first.opening, finger_speed)
-        half = spec.pad_half_size
         self.pads = [
-            sim.add_kinematic_box(half, p, self.gripper.quaternion, spec.pad_friction, f"pad_{i}")
-            for i, p in enumerate(self.gripper.pad_positions())
+            sim.add_kinematic_box(h, p, q, spec.pad_friction, f"pad_{i}")
+            for i, (h, p, q) in enumerate(self.gripper.pad_boxes())
         ]
+        self.squeeze = 0.0  # the pads' grip force over the last step [N]
+        self._hold_squeeze: list[float] = []
         self.duration = sum(ph.duration for ph in self.phases)
         self.t = 0.0
         self.phase = 0
@@ -203,19 +233,22 @@ class GraspRun:
         if i != self.phase:  # the previous phase ended on the last step
             self._mark(self.phases[self.phase].name)
             self.phase = i
-        self.gripper.command(self.phases[i].opening)
+        ph = self.phases[i]
+        self.gripper.command(ph.opening, force=self.grip_force if ph.name in GRIPPING else None)
         self.gripper.set_pose(pos, q)
-        self.gripper.update(dt)
-        for pad, p in zip(self.pads, self.gripper.pad_positions(), strict=True):
-            self.sim.set_kinematic_target(pad, p, self.gripper.quaternion)
+        self.gripper.update(dt, self.squeeze)
+        for pad, p, pq in zip(self.pads, *self.gripper.pad_poses(), strict=True):
+            self.sim.set_kinematic_target(pad, p, pq)
         self.sim.step(1)
         check_state(self.sim)  # a blow-up ends the grasp with its cause, not NaN results
         forces, _ = self.sim.kinematic_contact_forces()
         mags = np.linalg.norm(forces[self.pads], axis=1)
         self.last_forces = mags
+        self.squeeze = self.gripper.squeeze(forces[self.pads])
         self.peak_force = max(self.peak_force, float(mags.max(initial=0.0)))
-        if self.phases[i].name == "rotate":
+        if ph.name == "rotate":
             self._hold_forces.append(float(mags.max(initial=0.0)))
+            self._hold_squeeze.append(self.squeeze)
         if self.done:
             self._mark(self.phases[i].name)
         self._wall += time.perf_counter() - t0
@@ -236,6 +269,7 @@ class GraspRun:
         slip = float(np.linalg.norm(m["rotate"]["relative"] - m["close"]["relative"]))
         drop = float(m["retreat"]["node"][2] - self.target[2])
         hold = float(np.mean(self._hold_forces)) if self._hold_forces else 0.0
+        held = float(np.mean(self._hold_squeeze)) if self._hold_squeeze else 0.0
         return GraspResult(
             gripper=self.spec.name,
             node=self.node,
@@ -244,6 +278,11 @@ class GraspRun:
             slip=slip,
             peak_contact_force=self.peak_force,
             hold_contact_force=hold,
+            grip_force=self.grip_force,
+            hold_grip_force=held,
+            grip_force_reached=(
+                None if (f := self.grip_force) is None else abs(held - f) <= 0.1 * f
+            ),
             drop_height=drop,
             released=drop < self.lift / 4,
             sim_time=self._steps * self.sim.scene.dt,
@@ -268,14 +307,19 @@ def start_grasp(
     options: EngineOptions | dict[str, Any] | None = None,
     scene: Scene | None = None,
     settle_steps: int = 30,
+    grip_force: float | None = None,
+    to_width: bool = False,
 ) -> GraspRun:
     """The demo on an engine: the cloth (``scene``, default :func:`cloth_scene`) settled on
     the ground for ``settle_steps``, then the scripted grasp ready to step. ``options``
-    None: the engine's ``GRASP_OPTIONS`` where it has them (see :func:`grasp_options`)."""
+    None: the engine's ``GRASP_OPTIONS`` where it has them (see :func:`grasp_options`).
+    ``grip_force`` [N] (default: the gripper's) and ``to_width``: see :class:`GraspRun`."""
     sim = build(
         scene or cloth_scene(), engine, grasp_options(engine) if options is None else options
     )
     if not isinstance(sim, KinematicBodies):  # refused before the cloth is stepped
         GraspRun(sim, spec, lift=lift)
     sim.step(settle_steps)
-    return GraspRun(sim, spec, lift=lift, finger_speed=finger_speed)
+    return GraspRun(
+        sim, spec, lift=lift, finger_speed=finger_speed, grip_force=grip_force, to_width=to_width
+    )
