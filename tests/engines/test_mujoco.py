@@ -159,7 +159,7 @@ def test_grasp_lifts_the_corner_by_friction():
     from springmesh.gripper import preset
     from springmesh.gripper.script import grasp_options, start_grasp
 
-    assert grasp_options("mujoco") == GRASP_OPTIONS and grasp_options("physx") == {}
+    assert grasp_options("mujoco") == GRASP_OPTIONS and grasp_options("msd") == {}
     assert grasp_options("mujoco", {"substeps": 16})["substeps"] == 16  # the user's win
     run = start_grasp(preset("robotiq-2f85"), 0.1, engine="mujoco")
     assert run.sim.options.substeps == GRASP_OPTIONS["substeps"]

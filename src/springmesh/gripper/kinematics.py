@@ -71,9 +71,9 @@ class Gripper:
         if self.force is None or gap >= 0 or squeeze is None:
             self.opening += math.copysign(min(abs(gap), self.speed * dt), gap)
             return
-        self.opening = self._force_step(dt, max(float(squeeze), 0.0), gap)
+        self.opening = self._force_step(dt, max(float(squeeze), 0.0))
 
-    def _force_step(self, dt: float, squeeze: float, gap: float) -> float:
+    def _force_step(self, dt: float, squeeze: float) -> float:
         """One step of the grip force controller: close at full speed until the pads touch,
         then a secant step on the measured force-opening curve toward the commanded force
         (each engine's contact makes its own curve; the force held is the command on all of

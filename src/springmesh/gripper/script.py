@@ -197,7 +197,7 @@ class GraspRun:
             sim.add_kinematic_box(h, p, q, spec.pad_friction, f"pad_{i}")
             for i, (h, p, q) in enumerate(self.gripper.pad_boxes())
         ]
-        self.squeeze = 0.0  # the pads' grip force over the last step [N]
+        self.pad_squeeze = 0.0  # the force the pads squeezed with over the last step [N]
         self._hold_squeeze: list[float] = []
         self.duration = sum(ph.duration for ph in self.phases)
         self.t = 0.0
@@ -236,7 +236,7 @@ class GraspRun:
         ph = self.phases[i]
         self.gripper.command(ph.opening, force=self.grip_force if ph.name in GRIPPING else None)
         self.gripper.set_pose(pos, q)
-        self.gripper.update(dt, self.squeeze)
+        self.gripper.update(dt, self.pad_squeeze)
         for pad, p, pq in zip(self.pads, *self.gripper.pad_poses(), strict=True):
             self.sim.set_kinematic_target(pad, p, pq)
         self.sim.step(1)
@@ -244,11 +244,11 @@ class GraspRun:
         forces, _ = self.sim.kinematic_contact_forces()
         mags = np.linalg.norm(forces[self.pads], axis=1)
         self.last_forces = mags
-        self.squeeze = self.gripper.squeeze(forces[self.pads])
+        self.pad_squeeze = self.gripper.squeeze(forces[self.pads])
         self.peak_force = max(self.peak_force, float(mags.max(initial=0.0)))
         if ph.name == "rotate":
             self._hold_forces.append(float(mags.max(initial=0.0)))
-            self._hold_squeeze.append(self.squeeze)
+            self._hold_squeeze.append(self.pad_squeeze)
         if self.done:
             self._mark(self.phases[i].name)
         self._wall += time.perf_counter() - t0

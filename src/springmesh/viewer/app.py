@@ -21,6 +21,7 @@ from springmesh.engines import RuntimeEdits, Simulation, build
 from springmesh.errors import ParameterError, UnsupportedSceneError, check_positive
 from springmesh.gripper import GraspRun, preset
 from springmesh.gripper import start_grasp as grasp_demo
+from springmesh.gripper.script import grasp_options
 from springmesh.scene import Box
 from springmesh.viewer.capture import Capture
 from springmesh.viewer.config import ViewerConfig, node_index
@@ -269,7 +270,10 @@ class ViewerApp:
         check_positive("lift", lift)
         if lift > MAX_LIFT:
             raise ParameterError("lift", lift, f"must be at most {MAX_LIFT} m for the demo cloth")
-        run = grasp_demo(spec, float(lift), engine=self.config.engine, options=self.config.options)
+        # What the engine needs to hold the cloth (GRASP_OPTIONS: PhysX's TGS, for a grip
+        # force) under what the user set.
+        options = grasp_options(self.config.engine, self.config.options)
+        run = grasp_demo(spec, float(lift), engine=self.config.engine, options=options)
         self._install(run.sim, run)
         self.message(f"grasp with {spec.name}: lift {lift:g} m")
 
