@@ -21,7 +21,7 @@ VARIANTS: tuple[dict, ...] = ({"profile": "unity"}, {"profile": "accurate"})
 
 PRECISE_OPTIONS = {"profile": "accurate"}  # the most solver iterations it offers
 # A grip force needs TGS: between two kinematic pads, PGS 6/1 squeezes a 10 g node with at
-# most about 6 N before it pushes the node out (the contact force comes from the solver's
+# most 6-8 N before it pushes the node out (the contact force comes from the solver's
 # iterations, not from a law of the depth); TGS 32/4 holds 20, 50 and 100 N to 0.1 %
 # (docs/grippers.md).
 GRASP_OPTIONS = {"profile": "accurate"}
