@@ -61,9 +61,10 @@ def test_the_table_gives_the_models_own_pad_poses_between_its_samples(name):
     origin, axes = loaded.frame
     table = loaded.table
     rng = np.random.default_rng(3)
+    shapes = models.pad_shapes(m, defn)
     for s in rng.uniform(*defn.drive, size=12):
         models.set_drive(m, d, defn, s)
-        pos, rot, half = models._pad_geometry(m, d, defn)
+        pos, rot, half = models.pad_geometry(d, shapes)
         opening = models._opening(pos, rot, half, axes[:, 0])
         want_p = (pos - origin) @ axes
         got_p, got_q = table.pads(opening)

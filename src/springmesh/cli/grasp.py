@@ -71,8 +71,6 @@ def grasp(
 
         check_usd_path(usd, "usd")
     opts = checked_engine_options(engine, grasp_options(engine, engine_opts))
-    if grip_force is not None:
-        spec.check_force(grip_force)  # refused before the cloth is built
     scene = cloth_scene(cells, size, k=k)
     run = start_grasp(spec, lift, finger_speed, engine, opts, scene=scene, grip_force=grip_force)
     recorder = None

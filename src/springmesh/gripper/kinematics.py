@@ -107,7 +107,7 @@ class Gripper:
         """(2, 3) centres and (2, 4) orientations of the two pads in world coordinates (the
         +x pad first)."""
         p, q = self.spec.table.pads(self.opening)
-        world_q = np.array([quat_multiply(self.quaternion, qi) for qi in q])
+        world_q = quat_multiply(np.tile(self.quaternion, (2, 1)), q)
         return self.position + rotation(self.quaternion).apply(p), world_q
 
     def pad_boxes(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:

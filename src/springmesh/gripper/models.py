@@ -228,26 +228,37 @@ def _load_xacro(path: Path):
     ]
 
 
-def _pad_geometry(m, d, model: ModelDef) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """World positions (2, 3), rotation matrices (2, 3, 3) and half sizes (2, 3) of the pads."""
+def pad_shapes(m, model: ModelDef) -> list[tuple[bool, int, np.ndarray, np.ndarray]]:
+    """Each pad as a box fixed to a geom or a body, found once: (on a geom, its index, the
+    box's centre in that frame, its half size). A model's box geom is itself; a fitted pad is
+    the bounding box of its body's collision meshes, in the body's frame."""
     import mujoco
 
-    pos, rot, half = [], [], []
+    out = []
     for name in model.pads:
-        if not model.fitted:
-            g = m.geom(name)
-            if m.geom_type[g.id] != mujoco.mjtGeom.mjGEOM_BOX:
-                raise ParameterError("pad", name, "must be a box geom of the model")
-            pos.append(d.geom(name).xpos.copy())
-            rot.append(d.geom(name).xmat.reshape(3, 3).copy())
-            half.append(m.geom_size[g.id].copy())
+        if model.fitted:
+            lo, hi = _collision_bounds(m, m.body(name).id)
+            out.append((False, m.body(name).id, (lo + hi) / 2, (hi - lo) / 2))
             continue
-        b = m.body(name).id
-        lo, hi = _collision_bounds(m, b)
-        rb = d.xmat[b].reshape(3, 3)
-        pos.append(d.xpos[b] + rb @ ((lo + hi) / 2))
-        rot.append(rb.copy())
-        half.append((hi - lo) / 2)
+        g = m.geom(name).id
+        if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
+            raise ParameterError("pad", name, "must be a box geom of the model")
+        out.append((True, g, np.zeros(3), m.geom_size[g].copy()))
+    return out
+
+
+def pad_geometry(
+    d, shapes: list[tuple[bool, int, np.ndarray, np.ndarray]]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World positions (2, 3), rotation matrices (2, 3, 3) and half sizes (2, 3) of the pads
+    (:func:`pad_shapes`) at the model's present kinematics."""
+    pos, rot, half = [], [], []
+    for on_geom, i, centre, h in shapes:
+        xpos, xmat = (d.geom_xpos, d.geom_xmat) if on_geom else (d.xpos, d.xmat)
+        r = xmat[i].reshape(3, 3).copy()
+        pos.append(xpos[i] + r @ centre)
+        rot.append(r)
+        half.append(h)
     return np.array(pos), np.array(rot), np.array(half)
 
 
@@ -333,10 +344,11 @@ def load(model: ModelDef, path: Path) -> Loaded:
         if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint) < 0:
             raise ParameterError("joint", joint, f"is not a joint of {path.name}")
     drive = np.linspace(*model.drive, SAMPLES)
+    shapes = pad_shapes(m, model)
     samples = []
     for s in drive:
         set_drive(m, d, model, s)
-        samples.append(_pad_geometry(m, d, model) + (d.geom_xpos.copy(), d.geom_xmat.copy()))
+        samples.append(pad_geometry(d, shapes) + (d.geom_xpos.copy(), d.geom_xmat.copy()))
     origin, axes = _hand_frame(samples[0][0], samples[-1][0], m, d)
     openings = np.array([_opening(p, r, h, axes[:, 0]) for p, r, h, *_ in samples])
     if not (np.all(np.diff(openings) < 0) or np.all(np.diff(openings) > 0)):
@@ -449,5 +461,4 @@ def read(name: str) -> Loaded | None:
     return None if path is None else load(model, path)
 
 
-def install_hint() -> str:
-    return "bash scripts/setup.sh installs them (the grippers extra)"
+INSTALL_HINT = "bash scripts/setup.sh installs them (the grippers extra)"

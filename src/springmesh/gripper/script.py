@@ -314,6 +314,8 @@ def start_grasp(
     the ground for ``settle_steps``, then the scripted grasp ready to step. ``options``
     None: the engine's ``GRASP_OPTIONS`` where it has them (see :func:`grasp_options`).
     ``grip_force`` [N] (default: the gripper's) and ``to_width``: see :class:`GraspRun`."""
+    if grip_force is not None:
+        spec.check_force(grip_force)  # refused before the engine builds the cloth
     sim = build(
         scene or cloth_scene(), engine, grasp_options(engine) if options is None else options
     )

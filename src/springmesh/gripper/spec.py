@@ -51,39 +51,37 @@ class GripperSpec:
         if self.force_max <= self.force_min:
             raise ParameterError("force_max", self.force_max, f"must be > {self.force_min}")
 
-    def check_opening(self, opening: float, name: str = "opening") -> float:
+    def _check_range(
+        self,
+        name: str,
+        value: float,
+        lo: float,
+        hi: float,
+        unit: str,
+        slack: float = 1e-12,  # past the ends: round-off in a computed width
+        positive: bool = False,
+    ) -> float:
+        """``value`` as a float in lo..hi (and > 0 where ``positive``), else the refusal that
+        names the parameter, the range and the gripper."""
         try:
-            v = float(opening)
+            v = float(value)
         except (TypeError, ValueError):
-            raise ParameterError(name, opening, "must be a number") from None
-        if not self.stroke_min - 1e-12 <= v <= self.stroke_max + 1e-12:
-            raise ParameterError(
-                name,
-                opening,
-                f"must be in {self.stroke_min}..{self.stroke_max} m ({self.name})",
-            )
+            raise ParameterError(name, value, "must be a number") from None
+        if not lo - slack <= v <= hi + slack or (positive and v <= 0):
+            more = " and > 0" if positive else ""
+            raise ParameterError(name, value, f"must be in {lo}..{hi} {unit}{more} ({self.name})")
         return v
+
+    def check_opening(self, opening: float, name: str = "opening") -> float:
+        return self._check_range(name, opening, self.stroke_min, self.stroke_max, "m")
 
     def check_speed(self, speed: float) -> float:
-        try:
-            v = float(speed)
-        except (TypeError, ValueError):
-            raise ParameterError("speed", speed, "must be a number") from None
-        if not self.speed_min - 1e-12 <= v <= self.speed_max + 1e-12:
-            raise ParameterError(
-                "speed", speed, f"must be in {self.speed_min}..{self.speed_max} m/s ({self.name})"
-            )
-        return v
+        return self._check_range("speed", speed, self.speed_min, self.speed_max, "m/s")
 
     def check_force(self, force: float, name: str = "grip_force") -> float:
-        try:
-            v = float(force)
-        except (TypeError, ValueError):
-            raise ParameterError(name, force, "must be a number") from None
-        if not (self.force_min <= v <= self.force_max and v > 0):
-            allowed = f"must be in {self.force_min}..{self.force_max} N and > 0 ({self.name})"
-            raise ParameterError(name, force, allowed)
-        return v
+        return self._check_range(
+            name, force, self.force_min, self.force_max, "N", slack=0.0, positive=True
+        )
 
     @property
     def default_force(self) -> float:
@@ -110,7 +108,7 @@ class GripperSpec:
             "stroke": [self.stroke_min, self.stroke_max],
             "speed": [self.speed_min, self.speed_max],
             "force": [self.force_min, self.force_max],
-            "pads": "model boxes" if self.model is not None else "box pads (data sheet)",
+            "pads": "box pads (data sheet)",
             "pad_half_size": [float(v) for v in h[0]],
             "pad_friction": self.pad_friction,
             "note": self.note,
@@ -174,7 +172,7 @@ def preset(name: str) -> GripperSpec:
     loaded = models.read(name)
     if loaded is None:
         note = (f"gripper {name}: {defn.source.package} is not installed, so its box-pad preset "
-                f"stands in ({models.install_hint()})")  # fmt: skip
+                f"stands in ({models.INSTALL_HINT})")  # fmt: skip
         _log.warning(note)
         return dataclasses.replace(base, note=note)
     t = loaded.table
