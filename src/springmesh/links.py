@@ -224,7 +224,6 @@ def angular_drive(theta: np.ndarray, k: float, hessian: bool = True) -> Terms:
     return linear_drive(theta, np.full(len(theta), float(k)), hessian)
 
 
-# -- the links of a mesh -------------------------------------------------------------------
 # -- the facts the engines' builders share (each written here once) ------------------------
 def sphere_inertia(mass: float, radius: float) -> float:
     """A solid sphere's moment of inertia, 2/5 m r^2 (a node's; PhysX's and MuJoCo's spheres)."""
@@ -252,6 +251,7 @@ def cj_limit_coefficients(material: Material, k, c):
     return material.limit_factor * k, material.limit_factor * c
 
 
+# -- the links of a mesh -------------------------------------------------------------------
 def model_of(material: Material) -> str:
     """The link model a material's joints realise: "axial", "unity" or "configurable"."""
     return "configurable" if material.joint == "configurable" else material.spring_model
