@@ -97,6 +97,37 @@ def test_mesh_under_cube_against_oracle(engine, cells, size, edge, mass):
     assert result.contact_force == pytest.approx(mass * GRAVITY, rel=0.02)
 
 
+# PhysX's D6 joint misses the cantilever: measured D_mean +9.9 % (PGS) and +6.6 % (TGS) with
+# 10 g nodes, +119 % and +25 % with 3 g nodes, settled (msd and MuJoCo: within 1e-4 of
+# both). Its swing and twist drives are solved iteratively against light bodies.
+CJ_KNOWN_MISSES = {
+    ("physx", "edge-xmin"): "PhysX's D6 cantilever sags 7-10 % more (docs/oracle.md)"
+}
+
+
+@pytest.mark.parametrize("fixed, node_mass", [("perimeter", 0.1), ("edge-xmin", 0.01)])
+def test_configurable_sheet_against_oracle(engine, fixed, node_mass, request):
+    # The Configurable Joint's law, nodes turning: a sheet under its own weight, held at its
+    # perimeter or as a cantilever, which hangs by its angular drives (its tip sags 0.79 m,
+    # 18x the sag with the rotations frozen). Measured on the perimeter sheet: msd, PhysX
+    # PGS and MuJoCo within 1e-5 of the oracle's D_mean, PhysX TGS +1.1 % (with 10 g nodes,
+    # PGS sleeps 2.6 % short).
+    if (engine, fixed) in CJ_KNOWN_MISSES:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=CJ_KNOWN_MISSES[engine, fixed]))
+    top = sm.grid((6, 6), size=(4, 4))
+    mat = sm.Material(joint="configurable", node_gravity=True, node_mass=node_mass, fixed=fixed)
+    scene = Scene(top, mat)
+    sim = build(scene, engine, exact=False)
+    run = run_until_rest(sim, RestCriterion(speed=1e-4, max_time=60))
+    assert run.settled, run.reason
+    want = oracle.solve(scene)
+    got = sim.state().node_positions
+    assert sm.measure.d_mean(top.positions, got, scene.fixed) == pytest.approx(
+        want.d_mean, rel=0.005
+    )
+    np.testing.assert_allclose(got, want.positions, atol=2e-3)
+
+
 def test_box_on_ground_feels_its_weight(engine):
     scene = Scene(
         far_mesh(), sm.Material(), (Box(edge=0.4, mass=3.0, position=(5, 0, 0.25)),),

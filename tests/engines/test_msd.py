@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 
 import springmesh as sm
 from springmesh import engines, links, oracle
+from springmesh.engines.msd import PRECISE_OPTIONS
 from springmesh.engines.msd import solver as sv
 from springmesh.engines.msd.simulation import link_runs
 from springmesh.errors import UnsupportedSceneError
@@ -282,6 +283,32 @@ def test_sheet_under_gravity_agrees_with_the_oracle(model):
     assert run.settled, run.reason
     got = sm.measure.d_mean(top.positions, sim.state().node_positions, scene.fixed)
     assert got == pytest.approx(oracle.solve(scene).d_mean, rel=0.005)
+
+
+def test_configurable_joints_rest_on_the_oracle_without_friction():
+    # The nodes turn, and the frictionless cube slides 0.44 m and tilts on the turning mesh:
+    # the oracle's free cube finds the same rest (the guided one is 4 % deeper).
+    top = sm.grid((6, 6), size=(4, 4))
+    scene = Scene(top, sm.Material(joint="configurable", friction=0.0),
+                  (Box(edge=1.5, mass=2.0, friction=0.0),))  # fmt: skip
+    result, sim = run_scene(scene, "msd", PRECISE_OPTIONS, RestCriterion())
+    assert result.settled, result.reason
+    want = oracle.solve(scene, load="free")
+    assert result.d_mean == pytest.approx(want.d_mean, rel=0.005)
+    np.testing.assert_allclose(sim.state().object_poses[0, :3], want.load_pose[:3], atol=2e-3)
+    np.testing.assert_allclose(sim.state().node_positions, want.positions, atol=5e-4)
+
+
+def test_a_configurable_cantilever_agrees_with_the_oracle():
+    # One edge held, the sheet hangs by its joints' bending (the angular drives) alone.
+    top = sm.grid((6, 6), size=(4, 4))
+    mat = sm.Material(joint="configurable", node_gravity=True, node_mass=0.01, fixed="edge-xmin")
+    scene = Scene(top, mat)
+    sim = engines.build(scene, "msd", PRECISE_OPTIONS)
+    run = run_until_rest(sim, RestCriterion(speed=1e-4, max_time=60))
+    assert run.settled, run.reason
+    want = oracle.solve(scene)
+    np.testing.assert_allclose(sim.state().node_positions, want.positions, atol=1e-3)
 
 
 # The cube's edges lie between node rows: a frictionless cube over a row of node spheres is

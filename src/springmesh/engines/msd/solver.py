@@ -40,7 +40,13 @@ import numpy as np
 from numba import njit as _njit
 from numba.core import compiler as _compiler
 
-from springmesh.links import axial_damper_1, drive_1, range_spring_1, soft_limit_1
+from springmesh.links.laws import (
+    axial_damper_1,
+    drive_1,
+    range_spring_1,
+    soft_limit_1,
+    spring_acts_1,
+)
 
 WORLD = -1  # a contact side that is the world (the ground)
 TRIANGLE = -2  # a contact's side A that is a point of a surface triangle (surface contact)
@@ -436,8 +442,7 @@ def _spring_run(U, X, off, lo, hi, k, c, damp_n, damp_c, spring_h, W, E, h, l0, 
             length = math.sqrt(w0x * w0x + w0y * w0y + w0z * w0z)
             inv = 1.0 / max(length, 1e-12)
             nx, ny, nz = w0x * inv, w0y * inv, w0z * inv
-            acts = (length >= hi[li]) | ((lo[li] > 0.0) & (length <= lo[li]))
-            cd = c[li] if acts else 0.0
+            cd = c[li] if spring_acts_1(length, lo[li], hi[li]) else 0.0
             damp_n[0, li], damp_n[1, li], damp_n[2, li], damp_c[li] = nx, ny, nz, cd
             rx, ry, rz = U[0, b] - U[0, a], U[1, b] - U[1, a], U[2, b] - U[2, a]
             sp = range_spring_1(w0x + h * rx, w0y + h * ry, w0z + h * rz, lo[li], hi[li], k[li])

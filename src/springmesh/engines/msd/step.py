@@ -36,10 +36,16 @@ from pathlib import Path
 
 import numpy as np
 
-from springmesh import links
 from springmesh.engines.msd import contacts as ct
 from springmesh.engines.msd import solver as sv
-from springmesh.links import drive_1, range_spring_1, soft_limit_1, strain_1, strain_coefficients_1
+from springmesh.links import laws
+from springmesh.links.laws import (
+    drive_1,
+    range_spring_1,
+    soft_limit_1,
+    strain_1,
+    strain_coefficients_1,
+)
 
 Model = namedtuple(
     "Model",
@@ -418,7 +424,7 @@ def sources_digest() -> str:
     contacts.py or links.py inside it; with the digest among its closure's values (which
     numba's cache key includes) a change to any of them compiles it afresh."""
     here = Path(__file__).parent
-    files = [here / "solver.py", here / "contacts.py", here / "step.py", Path(links.__file__)]
+    files = [here / "solver.py", here / "contacts.py", here / "step.py", Path(laws.__file__)]
     return hashlib.sha256(b"".join(f.read_bytes() for f in files)).hexdigest()
 
 

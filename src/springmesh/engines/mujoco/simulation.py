@@ -37,6 +37,7 @@ from springmesh.engines.protocol import (
     drop_position,
 )
 from springmesh.errors import check_index
+from springmesh.links import laws
 from springmesh.rotations import slerp
 from springmesh.scene import RigidObject, Scene
 
@@ -82,11 +83,10 @@ class MujocoSimulation:
         self._rotating = mjcf.rotating(scene)
         self._k0, self._c0 = mat.link_coefficients(top)
         # Unity's Spring Joint: the range [lo, hi] in which neither spring nor damper acts
-        # (a lower bound of 0 never acts).
+        # (laws.spring_acts_1).
         self._band = None
         if mat.joint == "spring" and mat.spring_model == "unity":
-            lo, hi = links.spring_range(mat)
-            self._band = (lo if lo > 0 else -1.0, hi)
+            self._band = links.spring_range(mat)
         xml = mjcf.scene_xml(scene, self.options)
         self.spec = mujoco.MjSpec.from_string(xml)
         self.model = self.spec.compile()
@@ -217,8 +217,7 @@ class MujocoSimulation:
         damper is a tendon of its own (mjcf): MuJoCo 4.1's switch on a banded tendon caps
         the damper explicitly, and the stiff dead-band test blew up under it."""
         lo, hi = self._band
-        length = self.data.ten_length[self._ten_link]
-        acts = (length > hi) | (length < lo)
+        acts = laws.spring_acts_1(self.data.ten_length[self._ten_link], lo, hi)
         self.model.tendon_damping[self._ten_damper] = self._damping * acts
 
     def _law_args(self):

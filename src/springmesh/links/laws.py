@@ -1,35 +1,22 @@
-"""The force law of every link model, written once, vectorised over all links at once.
+"""The force laws of the links, written once: each a scalar function compiled by numba.
 
-The oracle, the measurements and every engine that computes link forces itself use these
-functions; nothing else in springmesh writes a force law. Each law gives, per link, the
-energy, the force (the gradient of the energy with respect to the link's own variable) and a
-positive semi-definite 3x3 Hessian block, so that an implicit solver can assemble a Newton
-matrix that is never indefinite.
+An engine's kernels call these very functions inside their own loops (msd); the array forms
+below loop over the same scalars for the link models (``links.models``), the oracle and the
+measurements. Nothing else in springmesh writes a force law. Each law gives the energy, the
+force (the gradient of the energy with respect to the law's own variable) and a positive
+semi-definite 3x3 Hessian block, so that an implicit solver can assemble a Newton matrix that
+is never indefinite.
 
-The models (see ../shared/reference/unity-original.md):
+- ``range_spring_1``: a spring on the length of a vector w that acts only outside [lo, hi]
+  (PhysX's distance joint); the axial spring is the range [r, r].
+- ``spring_acts_1``: where a range spring acts, the rule its damper follows.
+- ``axial_damper_1``: damping along w of a rate.
+- ``drive_1``: 1/2 k |e|^2 (the Configurable Joint's linear and angular drives).
+- ``soft_limit_1``: 1/2 k sum_i (|e_i| - L)_+^2 per axis (its soft linear limit).
+- ``strain_1``, ``strain_coefficients_1``: the original's strain-dependent coefficients.
 
-- Spring Joint, **axial**: E = 1/2 k (|d| - r)^2 on the link vector d = x_b - x_a, the
-  textbook spring with rest length r.
-- Spring Joint, **unity**: Unity's Spring Joint is PhysX's distance joint with auto-configured
-  anchors, which coincide at the start. With the nodes' rotation frozen the spring acts on
-  u = d - d0 (the link vector's change since the start) and only outside the range
-  [lo, hi] = [min_distance - tolerance, max_distance + tolerance]:
-  E = 1/2 k ((|u| - hi)_+^2 + (lo - |u|)_+^2). Both are a *range spring* on a vector w:
-  axial is the range [r, r] on w = d.
-- Configurable Joint (PhysX's D6 joint, anchors coincident at the start): a linear drive
-  1/2 k |e|^2 on the anchor error e (the child's anchor in the parent's frame minus where it
-  started), a soft linear limit 1/2 k_l sum_i (|e_i| - L)_+^2 per axis, and angular drives
-  1/2 k_s |theta|^2 on the relative rotation vector theta (Unity's "X and YZ" drive with
-  equal twist and swing stiffness, k_s = k r^2).
-
-Dampers act on the rate of the same variable: along the link direction for the Spring Joint,
-while its spring acts (PhysX's distance joint), and on every axis for the drives.
-
-Each law is a scalar function compiled by numba (``range_spring_1``, ``axial_damper_1``,
-``drive_1``, ``soft_limit_1``), which an engine's kernels call inside their own loops (msd);
-the array functions here loop over the same scalars for the oracle and the measurements.
-The original's strain-dependent coefficients and the tearing rule are here too
-(``link_strain``, ``strain_coefficients``, ``torn``).
+This file is compiled into msd's whole step (its cache digest reads it): the link models,
+which only call it, live in ``links.models`` so that editing them recompiles nothing.
 """
 
 from __future__ import annotations
@@ -41,10 +28,6 @@ import numpy as np
 from numba import njit
 
 from springmesh.material import Material
-from springmesh.topology import Topology
-
-# Spring models (the Material's spring_model) and the Configurable Joint.
-MODELS = ("axial", "unity", "configurable")
 
 _EPS = 1e-12
 _EYE = np.eye(3)
@@ -60,14 +43,16 @@ class Terms:
     hess: np.ndarray | None
 
 
-def _unit(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    length = np.linalg.norm(w, axis=1)
-    return length, w / np.maximum(length, _EPS)[:, None]
-
-
 # -- the laws, one link at a time -----------------------------------------------------------
 # Written as scalar functions compiled by numba, so that an engine's kernels call the very
 # same law inside their loops; the array functions below loop over them for everyone else.
+@njit(cache=True, inline="always")
+def spring_acts_1(length: float, lo: float, hi: float) -> bool:
+    """Whether a range spring of this length acts: at or beyond its upper bound, or at or
+    below a lower bound above 0 (a lower bound of 0 never acts). Its damper follows it."""
+    return (length >= hi) | ((lo > 0.0) & (length <= lo))
+
+
 @njit(cache=True, inline="always")
 def range_spring_1(wx: float, wy: float, wz: float, lo: float, hi: float, k: float):
     """One range spring on w: (energy, gradient (3), Hessian xx, xy, xz, yy, yz, zz)."""
@@ -81,8 +66,7 @@ def range_spring_1(wx: float, wy: float, wz: float, lo: float, hi: float, k: flo
     # transverse curvature k (1 - bound/|w|) is clamped at 0 (a compressed spring) to stay PSD.
     # (Selects, not branches: the engines' loops over links then compile to vector code.)
     upper = length >= hi
-    acts = upper | ((lo > 0.0) & (length <= lo))
-    a = 1.0 if acts else 0.0
+    a = 1.0 if spring_acts_1(length, lo, hi) else 0.0
     t = a * max(1.0 - (hi if upper else lo) * inv, 0.0)
     s, d = k * (a - t), k * t  # H = k (a n n^T + t (I - n n^T))
     return (
@@ -217,126 +201,19 @@ def soft_limit(e: np.ndarray, limit: float, k: np.ndarray, hessian: bool = True)
     return Terms(energy, grad, hess)
 
 
+def soft_limit_acts(e: np.ndarray, limit: float) -> np.ndarray:
+    """(M, 3) bool: the axes on which the soft limit acts (its damper's too)."""
+    e = np.ascontiguousarray(e, dtype=float).reshape(-1, 3)
+    energy, grad, acts = np.empty(len(e)), np.empty((len(e), 3)), np.empty((len(e), 3))
+    _soft_limits(e, float(limit), np.ones(len(e)), energy, grad, acts)
+    return acts > 0.0
+
+
 def angular_drive(theta: np.ndarray, k: float, hessian: bool = True) -> Terms:
     """The Configurable Joint's angular drives: E = 1/2 k |theta|^2 on the relative rotation
     vector theta (M, 3) [rad]; the gradient is the restoring torque's negative."""
     theta = np.asarray(theta, dtype=float)
     return linear_drive(theta, np.full(len(theta), float(k)), hessian)
-
-
-# -- the facts the engines' builders share (each written here once) ------------------------
-def sphere_inertia(mass: float, radius: float) -> float:
-    """A solid sphere's moment of inertia, 2/5 m r^2 (a node's; PhysX's and MuJoCo's spheres)."""
-    return 0.4 * mass * radius * radius
-
-
-def box_inertia(mass: float, half: np.ndarray) -> np.ndarray:
-    """(3,) principal moments of a solid box of half extents ``half``: m/3 (b^2 + c^2), ..."""
-    h2 = np.asarray(half, float) ** 2
-    return mass / 3.0 * np.array([h2[1] + h2[2], h2[0] + h2[2], h2[0] + h2[1]])
-
-
-def node_inertia(material: Material, top: Topology) -> float:
-    """A node's moment of inertia: its sphere's, of the material's radius."""
-    return sphere_inertia(material.node_mass, material.radius(top))
-
-
-def cj_limit(material: Material, top: Topology) -> float:
-    """The Configurable Joint's soft linear limit L [m]: the material's, else one spacing."""
-    return top.spacing if material.linear_limit is None else float(material.linear_limit)
-
-
-def cj_limit_coefficients(material: Material, k, c):
-    """The soft limit's spring and damper beyond L: limit_factor times the link's k and c."""
-    return material.limit_factor * k, material.limit_factor * c
-
-
-# -- the links of a mesh -------------------------------------------------------------------
-def model_of(material: Material) -> str:
-    """The link model a material's joints realise: "axial", "unity" or "configurable"."""
-    return "configurable" if material.joint == "configurable" else material.spring_model
-
-
-def spring_range(material: Material) -> tuple[float, float]:
-    """[lo, hi] of Unity's Spring Joint: its distance range widened by the tolerance."""
-    lo = max(0.0, material.min_distance - material.tolerance) if material.min_distance else 0.0
-    return lo, material.max_distance + material.tolerance
-
-
-def spring_terms(
-    top: Topology,
-    material: Material,
-    positions: np.ndarray,
-    model: str | None = None,
-    hessian: bool = True,
-) -> Terms:
-    """The Spring Joint of every link of ``top`` at node ``positions``; the gradient is with
-    respect to the link vector d = x_b - x_a (so the force on node b is -grad, on a +grad).
-    ``model`` overrides the material's spring model ("axial" or "unity")."""
-    model = model or material.spring_model
-    k, _ = material.link_coefficients(top)
-    d = link_vectors(top.links, positions)
-    if model == "axial":
-        r = top.rest_length
-        return range_spring(d, r, r, k, hessian)
-    lo, hi = spring_range(material)
-    return range_spring(d - link_vectors(top.links, top.positions), lo, hi, k, hessian)
-
-
-def link_vectors(links: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """(M, 3) vector from each link's first node to its second."""
-    p = np.asarray(positions)
-    return p[links[:, 1]] - p[links[:, 0]]
-
-
-def anchor_error(
-    top: Topology,
-    positions: np.ndarray,
-    quaternions: np.ndarray | None = None,
-) -> np.ndarray:
-    """(M, 3) Configurable Joint anchor error e of every link, in the parent's (node b's)
-    frame: where the child's (a's) centre is now minus where it started. ``quaternions``
-    (N, 4) (w, x, y, z) of the nodes; None: every node unrotated."""
-    a, b = top.links[:, 0], top.links[:, 1]
-    rel = np.asarray(positions)[a] - np.asarray(positions)[b]
-    if quaternions is not None:
-        from scipy.spatial.transform import Rotation
-
-        rel = Rotation.from_quat(np.asarray(quaternions)[b], scalar_first=True).inv().apply(rel)
-    return rel - (top.positions[a] - top.positions[b])
-
-
-def configurable_terms(
-    top: Topology,
-    material: Material,
-    positions: np.ndarray,
-    quaternions: np.ndarray | None = None,
-    hessian: bool = True,
-) -> Terms:
-    """Linear drive plus soft limit of every Configurable Joint, gradients with respect to
-    the anchor error e (see :func:`anchor_error`)."""
-    k, c = material.link_coefficients(top)
-    e = anchor_error(top, positions, quaternions)
-    drive = linear_drive(e, k, hessian)
-    lim = soft_limit(e, cj_limit(material, top), cj_limit_coefficients(material, k, c)[0], hessian)
-    hess = None if not hessian else drive.hess + lim.hess
-    return Terms(drive.energy + lim.energy, drive.grad + lim.grad, hess)
-
-
-def static_force(
-    top: Topology,
-    material: Material,
-    positions: np.ndarray,
-    quaternions: np.ndarray | None = None,
-    model: str | None = None,
-) -> np.ndarray:
-    """(M,) magnitude of each link's static (spring, not damper) force [N] at ``positions``."""
-    model = model or model_of(material)
-    if model == "configurable":
-        terms = configurable_terms(top, material, positions, quaternions, hessian=False)
-    else:
-        terms = spring_terms(top, material, positions, model, hessian=False)
-    return np.linalg.norm(terms.grad, axis=1)
 
 
 # -- strain-dependent links and tearing (the original's stiffening material) ------------------
@@ -356,30 +233,10 @@ def strain_coefficients_1(k0: float, c0: float, strain: float, alpha: float, bet
 
 
 @njit(cache=True)
-def _strains(w, rest, stretch, out):
+def strains(w, rest, stretch, out):
+    """out[i] = strain_1 of link i's variable w[i]."""
     for i in range(w.shape[0]):
         out[i] = strain_1(w[i, 0], w[i, 1], w[i, 2], rest[i], stretch)
-
-
-def link_strain(
-    top: Topology,
-    material: Material,
-    positions: np.ndarray,
-    quaternions: np.ndarray | None = None,
-) -> np.ndarray:
-    """(M,) strain of each link (:func:`strain_1`): axial (|d| - r) / r; unity |d - d0| / r
-    (the anchors' separation); configurable |e| / r (the anchor error)."""
-    r = np.ascontiguousarray(top.rest_length, dtype=float)
-    model = model_of(material)
-    if model == "axial":
-        w = link_vectors(top.links, positions)
-    elif model == "unity":
-        w = link_vectors(top.links, positions) - link_vectors(top.links, top.positions)
-    else:
-        w = anchor_error(top, positions, quaternions)
-    out = np.empty(len(r))
-    _strains(np.ascontiguousarray(w, dtype=float), r, model == "axial", out)
-    return out
 
 
 def strain_coefficients(
@@ -389,19 +246,3 @@ def strain_coefficients(
     of every link (alpha, beta: the material's strain_stiffening and strain_damping)."""
     a, b = material.strain_stiffening, material.strain_damping
     return strain_coefficients_1(k0, c0, strain, a, b)
-
-
-def torn(
-    top: Topology,
-    material: Material,
-    positions: np.ndarray,
-    quaternions: np.ndarray | None = None,
-) -> np.ndarray:
-    """(M,) bool: the links whose strain passes ``break_strain`` or whose static force passes
-    ``break_force`` at ``positions`` (none if the material does not tear)."""
-    out = np.zeros(top.n_links, bool)
-    if material.break_strain is not None:
-        out |= link_strain(top, material, positions, quaternions) > material.break_strain
-    if material.break_force is not None:
-        out |= static_force(top, material, positions, quaternions) > material.break_force
-    return out
