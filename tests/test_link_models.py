@@ -175,3 +175,35 @@ def test_a_new_link_model_is_one_object_and_a_registration(monkeypatch):
     # and the measurements read it too: each link's static force is its tension
     model = links.model(top, mat, "stiffening")
     np.testing.assert_allclose(model.static_force(res.positions), below, rtol=1e-7)
+
+
+@settings(max_examples=4, deadline=None)
+@given(st.integers(0, 2**31))
+def test_the_configurable_joints_exact_hessian_is_the_energys_second_derivative(seed):
+    # pulled back by R <- exp(delta) R: what makes the oracle's Newton converge quadratically
+    top = sm.grid((1, 1))
+    model = links.model(top, sm.Material(joint="configurable", linear_limit=10.0))
+    p, q, _ = _state(top, seed, 0.1)
+    hess = model.terms(p, q, hessian="exact").hess
+    a, b = top.links.T
+
+    def energy(li, dofs):
+        p_, q_ = p.copy(), q.copy()
+        p_[a[li]] += dofs[0:3]
+        p_[b[li]] += dofs[3:6]
+        q_ = _turned(_turned(q_, a[li], dofs[6:9]), b[li], dofs[9:12])
+        return model.terms(p_, q_, hessian=False).energy[li]
+
+    h = 1e-4
+    for li in range(top.n_links):
+        num = np.zeros((12, 12))
+        for i in range(12):
+            for j in range(12):
+                di, dj = np.eye(12)[i] * h, np.eye(12)[j] * h
+                num[i, j] = (
+                    energy(li, di + dj) - energy(li, di - dj) - energy(li, dj - di)
+                    + energy(li, -di - dj)
+                ) / (4 * h * h)  # fmt: skip
+        np.testing.assert_allclose(hess[li], num, atol=1e-4 * np.abs(num).max())
+    psd = model.terms(p, q).hess
+    assert np.linalg.eigvalsh(psd).min() >= -1e-9 * model.k.max()

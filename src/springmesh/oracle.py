@@ -12,8 +12,9 @@ The cube rests on the node spheres through unilateral, frictionless contact: a p
 stops changing. A frictionless contact acts through the sphere's centre, so it turns no node;
 it does turn and push the cube where the mesh is not symmetric (a Configurable Joint mesh is
 not: each joint's parent turns and its child does not, and a free cube slides and tilts on
-it until the mesh's push balances). Newton's method on sparse matrices (the link models' PSD
-blocks, Gauss-Newton for the contacts) with a backtracking line search. Rotations are updated
+it until the mesh's push balances). Newton's method on sparse matrices (the link models' exact
+second derivatives and the contacts', shifted where indefinite) with a backtracking line
+search. Rotations are updated
 on the left, R <- exp(delta) R, so that a rotation's gradient is its torque's negative and the
 rest found is where every force and torque balances.
 """
@@ -50,9 +51,10 @@ class OracleResult:
 
 
 def _box_contact(p, centre, rot, half, r):
-    """Penetration (N,) of each sphere into the box at ``centre`` turned by ``rot`` (3, 3), and
-    its gradients with respect to the sphere centre (N, 3), the box centre (N, 3) and the box's
-    rotation (left, world) (N, 3)."""
+    """Penetration (N,) of each sphere into the box at ``centre`` turned by ``rot`` (3, 3), its
+    gradients with respect to the sphere centre (N, 3), the box centre (N, 3) and the box's
+    rotation (left, world) (N, 3), and its curvature in the sphere centre (N, 3, 3): 0 over a
+    face, -(I - n n^T - t t^T) / d round an edge (t along it), -(I - n n^T) / d at a corner."""
     rel = (p - centre) @ rot  # in the box's frame
     near = np.clip(rel, -half, half)
     out = rel - near
@@ -64,7 +66,12 @@ def _box_contact(p, centre, rot, half, r):
     pen = np.where(inside, r + (rel[:, 2] + half[2]), r - dist)
     n = normal @ rot.T  # world: from the box's surface towards the sphere's centre
     arm = near @ rot.T  # the surface point, from the box's centre
-    return pen, -n, n, np.cross(arm, n)
+    # the distance's curvature: the axes on which the centre is past the box (clipped)
+    past = (np.abs(out) > 0) & ~inside[:, None]
+    local = past[:, :, None] * np.eye(3) - normal[:, :, None] * normal[:, None, :]
+    curv = -(rot @ local @ rot.T) * (past.sum(axis=1) > 1)[:, None, None]
+    curv /= np.maximum(dist, 1e-12)[:, None, None]
+    return pen, -n, n, np.cross(arm, n), curv
 
 
 def _scatter(dofs, grad, hess, nv, rows, cols, vals):
@@ -187,9 +194,10 @@ def solve(
 
     def contact(s: _State):
         rot = Rotation.from_quat(s.cq, scalar_first=True).as_matrix()
-        pen, gp, gc, gr = _box_contact(s.p, s.c, rot, half, r)
+        pen, gp, gc, gr, curv = _box_contact(s.p, s.c, rot, half, r)
         touching = pen > 0  # fixed nodes too: they push on the cube, but do not move
-        return pen[touching], touching, np.concatenate([gp, gc, gr], axis=1)[touching]
+        jac = np.concatenate([gp, gc, gr], axis=1)[touching]
+        return pen[touching], touching, jac, curv[touching]
 
     def energy_grad_hess(s: _State, kappa: float, want_hess: bool = True):
         terms = model.terms(s.p, s.q, want_hess)
@@ -198,13 +206,22 @@ def solve(
         grad = _scatter(link_dofs, terms.grad.reshape(len(a), -1), terms.hess, nv, rows, cols, vals)
         grad[2:n_x:3] += node_weight
         if cube is not None:
-            pen, touching, jac = contact(s)  # jac: (K, 9) d pen / d (node, cube, cube turn)
+            pen, touching, jac, curv = contact(s)  # jac: d pen / d (node, cube, cube turn)
             energy += cube_weight * s.c[2] + 0.5 * kappa * float(pen @ pen)
             grad[cube_dofs[2]] += cube_weight
             nodes = np.flatnonzero(touching)
             dofs = np.concatenate([_dofs(slot_x[nodes]), np.tile(cube_dofs, (len(nodes), 1))], 1)
-            # Gauss-Newton: kappa J^T J of the penetration, PSD by construction.
-            hess = kappa * jac[:, :, None] * jac[:, None, :] if want_hess else None
+            hess = None
+            if want_hess:
+                # Gauss-Newton: kappa J^T J, PSD; exact, kappa pen d2 pen too: the curvature
+                # round the box's edges and corners in the node's and the cube's translations
+                # (in its turn, Gauss-Newton only)
+                hess = kappa * jac[:, :, None] * jac[:, None, :]
+                bend = kappa * pen[:, None, None] * curv * (want_hess == "exact")
+                hess[:, :3, :3] += bend
+                hess[:, 3:6, 3:6] += bend
+                hess[:, :3, 3:6] -= bend
+                hess[:, 3:6, :3] -= bend
             grad += _scatter(dofs, kappa * pen[:, None] * jac, hess, nv, rows, cols, vals)
         h = None
         if want_hess:
@@ -251,7 +268,7 @@ def solve(
         kappa *= 10.0
     force = 0.0
     if cube is not None:
-        pen, _, jac = contact(state)
+        pen, _, jac, _ = contact(state)
         force = -float(kappa * pen @ jac[:, 5])  # -dE/dz of the contacts: the push up
     mass = cube.mass if cube else 0.0
     return OracleResult(
@@ -275,17 +292,27 @@ def _newton(fun, moved, largest, state, kappa, rtol, max_iter, scale, max_move):
     step, so that the cube cannot tunnel past the spheres (the energy is unbounded below once
     it loses contact).
     """
+    # PSD Hessians (the link models', Gauss-Newton for the contacts) until a full step is
+    # taken, then the exact ones, which converge quadratically near rest: on the 20-cell CJ
+    # bed (10 kg, 4 m cube) 147 Newton steps with PSD ones throughout, 69 with exact ones
+    # throughout, 26 so.
+    exact = False
     e, g, h = fun(state, kappa)
     g0 = max(np.linalg.norm(g), 1e-30)
     n = len(g)
-    reg = 1e-8 * scale
+    eye = sp.identity(n, format="csc")
     for it in range(1, max_iter + 1):
-        try:
-            step = spl.spsolve(h + reg * sp.identity(n, format="csc"), -g)
-        except RuntimeError:
-            step = -g / scale
-        if not np.all(np.isfinite(step)) or g @ step >= 0:
-            step = -g / scale  # not a descent direction: fall back to gradient descent
+        # An exact Hessian may be indefinite: shift it until the step descends (Levenberg),
+        # from a regularisation that only keeps it invertible.
+        for shift in 1e-8 * scale * 10.0 ** np.arange(0, 12, 2):
+            try:
+                step = spl.spsolve(h + shift * eye, -g)
+            except RuntimeError:
+                continue
+            if np.all(np.isfinite(step)) and g @ step < 0:
+                break
+        else:
+            step = -g / scale  # no shift gave a descent direction: gradient descent
         move, turn = largest(step)
         t = min(1.0, max_move / max(move, 1e-300), 0.5 / max(turn, 1e-300))
         while True:
@@ -294,7 +321,8 @@ def _newton(fun, moved, largest, state, kappa, rtol, max_iter, scale, max_move):
                 break
             t *= 0.5
         state = moved(state, step, t)
-        e, g, h = fun(state, kappa)
+        exact = exact or t == 1.0
+        e, g, h = fun(state, kappa, "exact" if exact else True)
         if np.linalg.norm(g) <= rtol * max(g0, scale * 1e-3) or np.linalg.norm(t * step) < 1e-13:
             return state, it
     raise SimulationError(f"oracle: Newton did not converge in {max_iter} iterations")

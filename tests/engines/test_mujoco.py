@@ -172,7 +172,7 @@ def test_grasp_lifts_the_corner_by_friction():
 @pytest.mark.parametrize("theta", [(0.0, 0.0, 0.0), (0.02, -0.01, 0.03), (0.0, 0.05, 0.0)])
 def test_configurable_joint_tendons_store_the_drives_energy(theta):
     # The linear drive's zero-length tendon and the three hinge-angle tendons: the law's
-    # 1/2 k |e|^2 + 1/2 k_s |theta|^2 (links.py), the angular part to second order.
+    # 1/2 k |e|^2 + 1/2 k_s |theta|^2 (links.models), the angular part to second order.
     from scipy.spatial.transform import Rotation
 
     mat = sm.Material(joint="configurable", k=40.0, c=1.0, collider_radius=0.3)
@@ -192,9 +192,8 @@ def test_configurable_joint_tendons_store_the_drives_energy(theta):
     pos[1] += e
     quats = np.array([[1.0, 0, 0, 0], turn.as_quat(scalar_first=True)])
     np.testing.assert_allclose(sim._node_quats(), quats, atol=1e-12)
-    want = sm.links.configurable_terms(top, mat, pos, quats, hessian=False).energy.sum()
-    ks, _ = mat.angular_coefficients(top)
-    want += 0.5 * ks * np.dot(theta, theta)
+    # the link model's: the linear drive and the angular drive on theta = log(R_a R_b^T)
+    want = sm.links.model(top, mat).terms(pos, quats, hessian=False).energy.sum()
     assert energy == pytest.approx(want, rel=2e-3, abs=1e-12)
 
 

@@ -149,8 +149,14 @@ class LinkModel:
 
     # -- what each model writes -------------------------------------------------------
     def terms(
-        self, positions: np.ndarray, quaternions: np.ndarray | None = None, hessian: bool = True
+        self,
+        positions: np.ndarray,
+        quaternions: np.ndarray | None = None,
+        hessian: bool | str = True,
     ) -> LinkTerms:
+        """Energy, gradient and Hessian blocks at these nodes. ``hessian``: True, PSD blocks
+        (for an implicit solver's Newton matrix); "exact", the energy's own second
+        derivative (pulled back by R <- exp(delta) R), which may be indefinite; False, none."""
         raise NotImplementedError
 
     def dampers(
@@ -209,8 +215,10 @@ class RangeSpring(LinkModel):
         return link_vectors(self.links, positions) - self.offset, self.name == "axial"
 
     def terms(self, positions, quaternions=None, hessian=True):
+        # ("exact" too takes the law's blocks: a compressed spring's transverse curvature,
+        # negative, is clamped at 0; the oracle's Spring Joint meshes converge with it.)
         w, _ = self.variable(positions)
-        t = laws.range_spring(w, self.lo, self.hi, self.k, hessian)
+        t = laws.range_spring(w, self.lo, self.hi, self.k, bool(hessian))
         grad = np.stack([-t.grad, t.grad], axis=1)  # dw/dx_a = -I, dw/dx_b = I
         return LinkTerms(t.energy, grad, _pair(t.hess) if hessian else None)
 
@@ -289,26 +297,58 @@ class ConfigurableJoint(LinkModel):
 
     def terms(self, positions, quaternions=None, hessian=True):
         v, r_b, e, theta = self._frames(positions, quaternions)
-        drive = laws.linear_drive(e, self.k, hessian)
-        lim = laws.soft_limit(e, self.limit, self.kl, hessian)
+        drive = laws.linear_drive(e, self.k, bool(hessian))
+        lim = laws.soft_limit(e, self.limit, self.kl, bool(hessian))
         ge = drive.grad + lim.grad  # dE/de
         jac = self._jacobian(v, r_b)
         grad = np.einsum("mij,mi->mj", jac, ge).reshape(len(e), -1, 3)
         energy = drive.energy + lim.energy
         hess = None
         if hessian:
-            # Gauss-Newton in e (the terms of e's own curvature in the parent's rotation are
-            # left out: the block stays PSD, and the gradient is exact)
             hess = np.einsum("mki,mkl,mlj->mij", jac, drive.hess + lim.hess, jac)
+            if self.turning:
+                # e's own curvature in the parent's turn, at the drives' force g = R_b dE/de:
+                # d2/dr_b2 sym(g v^T) - (g . v) I, d2/dr_b dx_a = [g]x (and -[g]x for x_b).
+                # (Gauss-Newton alone, with the angular Jacobians taken as I, converged only
+                # linearly: docs/oracle.md.)
+                g = np.einsum("mij,mj->mi", r_b, ge)
+                gx = _cross_matrix(g)
+                gv = g[:, :, None] * v[:, None, :]
+                hess[:, 9:, 9:] += (
+                    0.5 * (gv + np.transpose(gv, (0, 2, 1)))
+                    - np.einsum("mi,mi->m", g, v)[:, None, None] * _EYE
+                )
+                hess[:, 9:, 0:3] += gx
+                hess[:, 9:, 3:6] -= gx
+                hess[:, 0:3, 9:] -= gx
+                hess[:, 3:6, 9:] += gx
         if self.turning:
             # d theta / d r_a = J_l^-1(theta), d theta / d r_b = -J_r^-1(theta); both map theta
-            # to itself, so the gradient is exactly k_s theta on a and -k_s theta on b.
-            # (The Hessian block takes the Jacobians as I: exact for small relative turns.)
+            # to itself, so the gradient is exactly k_s theta on a and -k_s theta on b, and
+            # the Hessian (of the energy pulled back by R <- exp(delta) R) is the symmetric
+            # part of those Jacobians: k_s [[S, -J_r^-1], [-J_l^-1, S]], S = I + c [theta]x^2.
             energy = energy + 0.5 * self.ks * np.einsum("mi,mi->m", theta, theta)
             grad[:, 2] += self.ks * theta
             grad[:, 3] -= self.ks * theta
             if hessian:
-                hess[:, 6:, 6:] += self.ks * _pair(np.broadcast_to(_EYE, (len(e), 3, 3)))
+                tx = _cross_matrix(theta)
+                tx2 = tx @ tx
+                angle = np.linalg.norm(theta, axis=1)
+                small = angle < 1e-4
+                safe = np.where(small, 1.0, angle)
+                c = np.where(
+                    small, 1.0 / 12.0,
+                    1.0 / safe**2 - (1.0 + np.cos(safe)) / (2.0 * safe * np.sin(safe)),
+                )[:, None, None]  # fmt: skip
+                sym = _EYE + c * tx2
+                jr_inv = sym + 0.5 * tx
+                hess[:, 6:9, 6:9] += self.ks * sym
+                hess[:, 9:12, 9:12] += self.ks * sym
+                hess[:, 6:9, 9:12] -= self.ks * jr_inv
+                hess[:, 9:12, 6:9] -= self.ks * np.transpose(jr_inv, (0, 2, 1))
+                if hessian != "exact":  # each link's block made PSD (negative eigenvalues dropped)
+                    lam, vec = np.linalg.eigh(hess)
+                    hess = np.einsum("mik,mk,mjk->mij", vec, np.maximum(lam, 0.0), vec)
         return LinkTerms(energy, grad, hess)
 
     def dampers(self, positions, quaternions, velocities, angular_velocities=None):
