@@ -11,6 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from springmesh import links
 from springmesh.errors import (
     ParameterError,
     check_positive,
@@ -185,8 +186,7 @@ class Scene:
         """The stiffest link's k [N/m] and dt*sqrt(k/m) of a node on it: the step against the
         fastest spring (above about 1, an explicit or position-based solver under-delivers
         it). Engines' diagnostics and rest.stability_hint read it here."""
-        k, _ = self.material.link_coefficients(self.topology)
-        k_max = float(k.max(initial=self.material.k))
+        k_max = links.model(self.topology, self.material).stiffest() or self.material.k
         return k_max, self.dt * math.sqrt(k_max / self.material.node_mass)
 
     def acting_links(self) -> np.ndarray:

@@ -71,7 +71,7 @@ def vs_resolution(idx: Index, key: str, out: Path) -> str:
                 alpha=0.6,
                 label=f"paper, cube {e:g}",
             )
-        if key == "d_mean" and joint != "cj":
+        if key == "d_mean":
             pts = [
                 (c, idx[(joint, c, 10.0, 4.0)].get("oracle_d_mean"))
                 for c in paper.RESOLUTIONS
@@ -95,7 +95,7 @@ def k_eq_vs_load(idx: Index, out: Path) -> str:
         pts = load_means(idx, joint, "k_eq")
         if pts:
             ax.plot(*zip(*pts, strict=True), "o-", color=f"C{i}", label=f"ours: {LABEL[joint]}")
-        pts = load_means(idx, joint, "oracle_k_eq") if joint != "cj" else []
+        pts = load_means(idx, joint, "oracle_k_eq")
         if pts:
             ax.plot(*zip(*pts, strict=True), ":", color=f"C{i}", label="  its oracle")
     for table, style, color, label in (
@@ -198,7 +198,7 @@ def _per_setup(draw, out: Path, name: str) -> str:
 
 def engines_vs_resolution(variants, out: Path, edge: float = 4.0) -> str:
     """D_mean against the cells per side for every set-up, one panel each, every engine
-    variant overlaid with the paper and (Spring Joints) the oracle."""
+    variant overlaid with the paper and the oracle."""
 
     def draw(ax, joint: str) -> None:
         _engines_panel(ax, variants, joint, edge)
@@ -229,7 +229,7 @@ def _engines_panel(ax, variants, joint: str, edge: float) -> None:
                 ok.append((c, r["d_mean"]))
         xs, ys = (list(v) for v in zip(*ok, strict=True)) if ok else ([], [])
         (line,) = ax.plot(xs, ys, marker="o", label=name)
-        if fell:  # at the oracle's value, or the paper's where there is none
+        if fell:  # at the oracle's value, or the paper's where the record has none
             at = [oracle.get(c, ref[c][i_edge]) for c in fell]
             ax.plot(fell, at, ls="", marker="x", ms=10, mew=2, color=line.get_color(),
                     label=f"{name}: load lost")  # fmt: skip
@@ -247,7 +247,7 @@ ENGINES_FIG4 = "engines_fig4_tip_sag.png"
 
 def engines_k_eq_vs_load(variants, out: Path) -> str:
     """Mean K_eq against the cube mass, a panel per set-up, every engine variant overlaid
-    with its oracle (Spring Joints) and the paper's Table 3 or 5."""
+    with its oracle and the paper's Table 3 or 5."""
     names = variant_names(variants)
 
     def draw(ax, joint: str) -> None:
@@ -259,7 +259,7 @@ def engines_k_eq_vs_load(variants, out: Path) -> str:
             idx = index(rows)
             pts = load_means(idx, joint, "k_eq")
             ax.plot(*(zip(*pts, strict=True) if pts else ([], [])), "o-", label=name)
-            if joint != "cj" and oracle is None:
+            if oracle is None:
                 oracle = load_means(idx, joint, "oracle_k_eq") or None
         if oracle:
             ax.plot(*zip(*oracle, strict=True), "k-", lw=2, alpha=0.4, label="oracle (static)")

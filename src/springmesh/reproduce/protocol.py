@@ -29,8 +29,10 @@ JOINTS: dict[str, dict[str, Any]] = {
     "sj-axial": dict(joint="spring", spring_model="axial", freeze_rotation=True),
     "cj": dict(joint="configurable"),
 }
-ORACLE_MODEL = {"sj-unity": "unity", "sj-axial": "axial"}  # the CJ has no oracle
-PROTOCOL_VERSION = 2  # 2: cases name their engine and its options
+# The oracle of each set-up: its link model, and the load guided (centred, upright; a free
+# frictionless cube slides off a turning CJ mesh, where the protocol's friction holds it).
+ORACLE_MODEL = {"sj-unity": "unity", "sj-axial": "axial", "cj": "configurable"}
+PROTOCOL_VERSION = 3  # 2: cases name their engine and its options; 3: CJ cases their oracle
 
 
 @dataclasses.dataclass(frozen=True, order=True)
@@ -111,7 +113,7 @@ def build_scene(case: Case):
 
 
 def run_case(case: Case, max_time: float = 60.0) -> dict[str, Any]:
-    """Run one case in its engine (and its oracle, for the Spring Joints); a JSON record."""
+    """Run one case in its engine, and its oracle; a JSON record."""
     from springmesh import measure, oracle
     from springmesh.errors import SimulationError
     from springmesh.experiment import run_scene
@@ -152,7 +154,7 @@ def run_case(case: Case, max_time: float = 60.0) -> dict[str, Any]:
         profile_w=w.tolist(),
     )
     if case.joint in ORACLE_MODEL:
-        o = oracle.solve(scene, spring_model=ORACLE_MODEL[case.joint])
+        o = oracle.solve(scene, spring_model=ORACLE_MODEL[case.joint], load="guided")
         ox, ow = measure.centre_line_profile(top.positions, o.positions)
         row.update(
             oracle_d_mean=o.d_mean,

@@ -29,6 +29,17 @@ Index = dict[tuple, dict[str, Any]]
 # --- the rows --------------------------------------------------------------------------
 
 
+# What the CJ's oracle is, and why an exact engine is not on it under the protocol's friction.
+CJ_ORACLE_NOTE = (
+    "The CJ's oracle solves the Configurable Joint's law with the nodes turning (angular",
+    "drives, per-axis soft limit) under a frictionless cube held centred and upright. Only a",
+    "joint's parent carries its anchor, so a CJ mesh pushes a centred cube sideways and tilts",
+    "it; the protocol's friction holds it near the centre, and its D_mean is then a few percent",
+    "off the guided oracle even for an exact engine (frictionless, msd rests on the oracle's",
+    "free cube within 0.5 %: docs/oracle.md).",
+)
+
+
 def engine_of(rows: Sequence[dict[str, Any]]) -> tuple[str, dict[str, Any]]:
     """The engine and its options that made every row; ParameterError if the rows are
     empty or come from more than one engine run (one report per engine run)."""
@@ -383,16 +394,20 @@ def table4(idx: Index) -> str:
         "",
         resolution_table(idx, "cj", "k_eq", paper.TABLE4_K_EQ, 1),
         "",
+        "Static-equilibrium oracle of the same model, D_mean [m]:",
+        "",
+        oracle_table(idx, "cj"),
+        "",
+        *CJ_ORACLE_NOTE,
+        "",
     )
 
 
 def load_table(idx: Index, joint: str, paper_table: dict) -> str:
     """Means per cube mass (>= 10 cells) against the paper's Table 3 or 5."""
-    with_oracle = joint in ("sj-unity", "sj-axial")
     head = "| load [kg] | F [N] | D_mean ours / paper | K_mean ours / paper | ΔK ours / paper |"
-    if with_oracle:
-        head += " K_mean oracle | ΔK oracle |"
-    lines = [head, "|---" * (7 if with_oracle else 5) + "|"]
+    head += " K_mean oracle | ΔK oracle |"
+    lines = [head, "|---" * 7 + "|"]
     base = base_o = None
     used = 0
     for m in paper.CUBE_MASSES:
@@ -410,8 +425,7 @@ def load_table(idx: Index, joint: str, paper_table: dict) -> str:
             f"| {m:g} | {fc:.2f} | {_fmt(d)} / {pd:.3f} | {_fmt(k, 1)} / {pk:.1f} | "
             f"{_fmt(dk, 0)} % / {pdk:.0f} % |"
         )
-        if with_oracle:
-            line += f" {_fmt(ko, 1)} | {_fmt(dko, 0)} % |"
+        line += f" {_fmt(ko, 1)} | {_fmt(dko, 0)} % |"
         lines.append(line)
     total = sum(1 for (j, c, _, _) in idx if j == joint and c >= 10)
     lines.append(
@@ -641,6 +655,11 @@ def engines_overview(variants: Sequence[Variant], wall_time: float | None = None
             errs = [r["oracle_rel_err"] for r in sel if r.get("oracle_rel_err") is not None]
             med = f", {100 * float(np.median(errs)):+.2f} %" if errs else ""
             cells.append(f"{settled}/{len(sel)}, {fell} lost{med}")
+            if joint == "cj" and errs:
+                findings.append(
+                    f"- **{name}** on the CJ: D_mean {100 * float(np.median(errs)):+.2f} % "
+                    f"from the guided oracle (median of {len(errs)} settled cases)."
+                )
             if joint == "sj-unity":
                 if fell:
                     findings.append(
@@ -665,7 +684,8 @@ def engines_overview(variants: Sequence[Variant], wall_time: float | None = None
         "still does not deliver stiff links exactly, and the D6 drives have no dead band, so",
         "that D_mean is not the oracle's (docs/engine.md). msd solves the same force laws",
         "implicitly and is exact at rest",
-        "(docs/msd.md). The CJ cases have no oracle yet.",
+        "(docs/msd.md).",
+        *CJ_ORACLE_NOTE,
         "",
     ]
     if wall_time is not None:
@@ -675,24 +695,22 @@ def engines_overview(variants: Sequence[Variant], wall_time: float | None = None
 
 def table2_engines(variants: Sequence[Variant], joint: str = "sj-unity") -> str:
     """Table 2 (Table 4 for the CJ): D_mean with a column per engine variant, beside the
-    paper's and (Spring Joints) the oracle's; percentages against the oracle, or against
-    the paper where there is no oracle."""
+    paper's and the oracle's; percentages against the oracle."""
     if not variants:
         return ""
     names = variant_names(variants)
     idxs = [index(rows) for _, _, rows, _ in variants]
-    with_oracle = joint != "cj"
-    ref_table = paper.TABLE2_D_MEAN if with_oracle else paper.TABLE4_D_MEAN
-    number = "2" if with_oracle else "4"
-    head = "| cells | cube | paper | " + ("oracle | " if with_oracle else "")
-    head += " | ".join(names) + " |"
+    cj = joint == "cj"
+    ref_table = paper.TABLE4_D_MEAN if cj else paper.TABLE2_D_MEAN
+    number = "4" if cj else "2"
+    head = "| cells | cube | paper | oracle | " + " | ".join(names) + " |"
     out = [
         f"## Table {number} across engines: {LABEL[joint]}, 10 kg cube — D_mean [m]",
         "",
         "n/s: not settled in 60 s; lost: the load fell through the mesh.",
         "",
         head,
-        "|---" * (3 + with_oracle + len(names)) + "|",
+        "|---" * (4 + len(names)) + "|",
     ]
     for c in paper.RESOLUTIONS:
         for i, e in enumerate(paper.CUBE_EDGES):
@@ -700,7 +718,6 @@ def table2_engines(variants: Sequence[Variant], joint: str = "sj-unity") -> str:
             if not any(rows):
                 continue
             oracle = next((r.get("oracle_d_mean") for r in rows if r), None)
-            ref = oracle if with_oracle else ref_table[c][i]
             cells = []
             for r in rows:
                 if r is None:
@@ -710,42 +727,38 @@ def table2_engines(variants: Sequence[Variant], joint: str = "sj-unity") -> str:
                 elif r.get("d_mean") is None:
                     cells.append("n/s")
                 else:
-                    cells.append(f"{r['d_mean']:.3f}{_rel(r['d_mean'], ref)}")
-            fixed = f"| {c}x{c} | {e:g} m | {ref_table[c][i]:.3f} | "
-            fixed += f"{_fmt(oracle)} | " if with_oracle else ""
+                    cells.append(f"{r['d_mean']:.3f}{_rel(r['d_mean'], oracle)}")
+            fixed = f"| {c}x{c} | {e:g} m | {ref_table[c][i]:.3f} | {_fmt(oracle)} | "
             out.append(fixed + " | ".join(cells) + " |")
-    against = "the oracle" if with_oracle else "the paper (the CJ has no oracle yet)"
-    out += ["", f"The percentages are against {against}.", ""]
+    out += ["", "The percentages are against the oracle.", *(CJ_ORACLE_NOTE if cj else ()), ""]
     return _lines(*out)
 
 
 def load_engines(variants: Sequence[Variant], joint: str) -> str:
     """Table 3 (Table 5 for the CJ) across engines: the mean K_eq per cube mass (cases of
-    at least 10 cells) for each variant, beside the paper's and (Spring Joints) the oracle's."""
+    at least 10 cells) for each variant, beside the paper's and the oracle's."""
     if not variants:
         return ""
     names = variant_names(variants)
     idxs = [index(rows) for _, _, rows, _ in variants]
-    with_oracle = joint != "cj"
-    table = paper.TABLE3 if with_oracle else paper.TABLE5
-    number = "3" if with_oracle else "5"
+    table = paper.TABLE5 if joint == "cj" else paper.TABLE3
+    number = "5" if joint == "cj" else "3"
     out = [
         f"## Table {number} across engines: load dependence, {LABEL[joint]} — mean K_eq [N/m]",
         "",
-        "| load [kg] | paper | " + ("oracle | " if with_oracle else "") + " | ".join(names) + " |",
-        "|---" * (2 + with_oracle + len(names)) + "|",
+        "| load [kg] | paper | oracle | " + " | ".join(names) + " |",
+        "|---" * (3 + len(names)) + "|",
     ]
     for m in paper.CUBE_MASSES:
         means = [mean_or_none(r.get("k_eq") for r in at_load(idx, joint, m)) for idx in idxs]
         line = f"| {m:g} | {table[m][2]:.1f} | "
-        if with_oracle:
-            oracle = next(
-                (o for idx in idxs
-                 if (o := mean_or_none(r.get("oracle_k_eq") for r in at_load(idx, joint, m)))
-                 is not None),
-                None,
-            )  # fmt: skip
-            line += f"{_fmt(oracle, 1)} | "
+        oracle = next(
+            (o for idx in idxs
+             if (o := mean_or_none(r.get("oracle_k_eq") for r in at_load(idx, joint, m)))
+             is not None),
+            None,
+        )  # fmt: skip
+        line += f"{_fmt(oracle, 1)} | "
         out.append(line + " | ".join(_fmt(k, 1) for k in means) + " |")
     out += ["", "Means over each variant's settled cases of at least 10 cells in this run.", ""]
     return _lines(*out)

@@ -192,32 +192,25 @@ class MsdSimulation:
         keep, runs = link_runs(top.links, keep)  # the solver's order: runs of links
         la = np.ascontiguousarray(top.links[keep, 0], dtype=np.int64)
         lb = np.ascontiguousarray(top.links[keep, 1], dtype=np.int64)
-        k, c = (np.ascontiguousarray(v[keep]) for v in mat.link_coefficients(top))
+        model = links.model(top, mat)  # every coefficient, resolved once
+        k, c = (np.ascontiguousarray(v[keep]) for v in (model.k, model.c))
         m = len(la)
         none_i, none3 = np.zeros(0, np.int64), np.zeros((3, 0))
         no_runs = np.zeros((0, 4), np.uint64)
         z = np.zeros(0)
-        if mat.joint == "configurable":
-            ks, cs = mat.angular_coefficients(top)
-            d0 = np.ascontiguousarray((top.positions[la] - top.positions[lb]).T)  # a from b
-            kl, cl = links.cj_limit_coefficients(mat, k, c)
+        if isinstance(model, links.ConfigurableJoint):
+            d0 = np.ascontiguousarray(-model.d0[keep].T)  # a from b at the start
+            kl, cl = (np.ascontiguousarray(v[keep]) for v in (model.kl, model.cl))
             joints = kernel.Joints(
-                la, lb, d0, k.copy(), c.copy(), np.full(m, ks), np.full(m, cs),
-                np.full(m, links.cj_limit(mat, top)), kl, cl, np.zeros((3, m)), runs,
+                la, lb, d0, k.copy(), c.copy(), np.full(m, model.ks), np.full(m, model.cs),
+                np.full(m, model.limit), kl, cl, np.zeros((3, m)), runs,
             )  # fmt: skip
             springs = kernel.Springs(none_i, none_i, np.zeros((3, 0)), z, z, z, z, no_runs)
             law = kernel.CONFIGURABLE
         else:
-            if mat.spring_model == "axial":
-                offset = np.zeros((m, 3))
-                lo = np.ascontiguousarray(top.rest_length[keep], dtype=float)
-                hi = lo.copy()
-                law = kernel.AXIAL
-            else:
-                offset = links.link_vectors(top.links, top.positions)[keep]
-                lo_hi = links.spring_range(mat)
-                lo, hi = np.full(m, lo_hi[0]), np.full(m, lo_hi[1])
-                law = kernel.UNITY
+            law = kernel.AXIAL if model.name == "axial" else kernel.UNITY
+            offset, lo, hi = (np.ascontiguousarray(v[keep]) for v in (model.offset, model.lo,
+                                                                       model.hi))  # fmt: skip
             springs = kernel.Springs(
                 la, lb, np.ascontiguousarray(offset.T), lo, hi, k.copy(), c.copy(), runs
             )

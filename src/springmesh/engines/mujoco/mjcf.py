@@ -121,7 +121,8 @@ def scene_xml(
     inertia = links.sphere_inertia(m, radius)
     turn = rotating(scene)
     with_collider = np.ones(top.n_nodes, bool) if mat.colliders == "all" else top.layer == 0
-    k, c = mat.link_coefficients(top)
+    model = links.model(top, mat)  # every coefficient, resolved once
+    k, c = model.k, model.c
     built = built_links(scene)
     a_of, b_of = top.links[:, 0], top.links[:, 1]
     pos = top.positions
@@ -193,15 +194,15 @@ def scene_xml(
                 out.append(
                     f'<spatial group="3" name="link_{j}" stiffness="{_f(k[j])}" '
                     f'damping="{_f(c[j])}" '
-                    f'springlength="{_f(top.rest_length[j])}"><site site="node_{a_of[j]}"/>'
+                    f'springlength="{_f(model.lo[j])}"><site site="node_{a_of[j]}"/>'
                     f'<site site="node_{b_of[j]}"/></spatial>'
                 )
         else:
-            lo, hi = links.spring_range(mat)
             for j in built:
                 out.append(
                     f'<spatial group="3" name="link_{j}" stiffness="{_f(k[j])}" damping="0" '
-                    f'springlength="{_f(lo)} {_f(hi)}"><site site="node_{a_of[j]}"/>'
+                    f'springlength="{_f(model.lo[j])} {_f(model.hi[j])}">'
+                    f'<site site="node_{a_of[j]}"/>'
                     f'<site site="link_{j}"/></spatial>'
                 )
             # The damper on a tendon of its own, with no dead band (the module's docstring).
@@ -213,7 +214,7 @@ def scene_xml(
                 )
         out.append("</tendon>")
     else:
-        ks, cs = mat.angular_coefficients(top)
+        ks, cs = model.ks, model.cs
         out.append("<tendon>")
         for j in built:  # the linear drive: a zero-length spring on the anchor error
             out.append(
@@ -222,8 +223,7 @@ def scene_xml(
                 f'springlength="0"><site site="node_{a_of[j]}"/><site site="link_{j}"/>'
                 "</spatial>"
             )
-        limit = links.cj_limit(mat, top)
-        k_limit, _ = links.cj_limit_coefficients(mat, k, c)
+        limit, k_limit = model.limit, model.kl
         for j in built:  # the soft linear limit, as a spring on |e| beyond the limit
             out.append(
                 f'<spatial group="3" name="link_{j}_limit" '

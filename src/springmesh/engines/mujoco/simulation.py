@@ -81,12 +81,13 @@ class MujocoSimulation:
         self._is_built = np.zeros(top.n_links, bool)  # False: two fixed nodes, no tendon
         self._is_built[self._built] = True
         self._rotating = mjcf.rotating(scene)
-        self._k0, self._c0 = mat.link_coefficients(top)
+        self._links = links.model(top, mat)  # every coefficient, resolved once
+        self._k0, self._c0 = self._links.k, self._links.c
         # Unity's Spring Joint: the range [lo, hi] in which neither spring nor damper acts
         # (laws.spring_acts_1).
         self._band = None
-        if mat.joint == "spring" and mat.spring_model == "unity":
-            self._band = links.spring_range(mat)
+        if self._links.name == "unity":
+            self._band = (float(self._links.lo[0]), float(self._links.hi[0]))
         xml = mjcf.scene_xml(scene, self.options)
         self.spec = mujoco.MjSpec.from_string(xml)
         self.model = self.spec.compile()
@@ -167,7 +168,7 @@ class MujocoSimulation:
         if self._ten_limit is not None:
             m.tendon_stiffness[self._ten_limit] = links.cj_limit_coefficients(mat, k, c)[0] * alive
         if self._ten_angular is not None:
-            ks, cs = mat.angular_coefficients(self.scene.topology)
+            ks, cs = self._links.ks, self._links.cs
             m.tendon_stiffness[self._ten_angular] = ks * np.repeat(alive, 3)
             m.tendon_damping[self._ten_angular] = cs * np.repeat(alive, 3)
 

@@ -135,18 +135,14 @@ class PhysxSimulation:
     def _add_links(self) -> list:
         scene = self.scene
         top, mat = scene.topology, scene.material
-        k, c = mat.link_coefficients(top)
+        model = links.model(top, mat)  # every coefficient, resolved once
+        k, c = model.k, model.c
         fixed = scene.fixed
         pos = top.positions
         # Links between two fixed nodes can never act: PhysX would only carry dead rows.
         active = ~(fixed[top.links[:, 0]] & fixed[top.links[:, 1]])
         joints = []
-        unity_range = links.spring_range(mat)  # the force law's [lo, hi]
         d6_springs = self.options.spring_joint == "d6"
-        if mat.joint == "configurable":
-            ks, cs = mat.angular_coefficients(top)
-            limit = links.cj_limit(mat, top)
-            kl, cl = links.cj_limit_coefficients(mat, k, c)
         for li in np.flatnonzero(active):
             a, b = (int(x) for x in top.links[li])
             child, parent = self.nodes[a], self.nodes[b]
@@ -167,12 +163,10 @@ class PhysxSimulation:
                 if mat.spring_model == "unity":
                     j.set_pose_in_child(sapien.Pose())
                     j.set_pose_in_parent(offset)
-                    # SAPIEN fixes PhysX's tolerance at 0; widening [min, max] by Unity's
-                    # tolerance gives the same force k*(d - max - tol) beyond the range.
-                    j.set_limit(*unity_range, k[li], c[li])
-                else:
-                    r = float(top.rest_length[li])
-                    j.set_limit(r, r, k[li], c[li])
+                # The law's range: [r, r] for the axial spring; Unity's [min, max] widened by
+                # its tolerance (SAPIEN fixes PhysX's tolerance at 0: this gives the same
+                # force k (d - max - tol) beyond the range).
+                j.set_limit(model.lo[li], model.hi[li], k[li], c[li])
             else:
                 j = px.PhysxDriveComponent(child)
                 j.set_parent(parent)
@@ -180,9 +174,11 @@ class PhysxSimulation:
                 j.set_pose_in_parent(offset)
                 for axis in "xyz":
                     getattr(j, f"set_drive_property_{axis}")(k[li], c[li], mode="force")
-                    getattr(j, f"set_limit_{axis}")(-limit, limit, kl[li], cl[li])
-                j.set_drive_property_twist(ks, cs, mode="force")
-                j.set_drive_property_swing(ks, cs, mode="force")
+                    getattr(j, f"set_limit_{axis}")(
+                        -model.limit, model.limit, model.kl[li], model.cl[li]
+                    )
+                j.set_drive_property_twist(model.ks, model.cs, mode="force")
+                j.set_drive_property_swing(model.ks, model.cs, mode="force")
             child.entity.add_component(j)
             joints.append(j)
         return joints

@@ -98,26 +98,23 @@ def write_physics(scene, out: str | os.PathLike) -> Path:
             )
             members.AddTarget(sphere.GetPath())
 
-    k, c = mat.link_coefficients(top)
+    model = links.model(top, mat)  # every coefficient, resolved once
+    k, c = model.k, model.c
     a_of, b_of = top.links[:, 0], top.links[:, 1]
     built = scene.acting_links()  # two fixed nodes: no joint, as in PhysX
     UsdGeom.Scope.Define(stage, "/World/Links")
-    unity = mat.spring_model == "unity"
-    lo, hi = links.spring_range(mat) if unity else (0.0, 0.0)
+    unity = model.name == "unity"
     if mat.joint == "configurable":
-        ks, cs = mat.angular_coefficients(top)
         per_degree = np.pi / 180.0  # UsdPhysics counts angles in degrees
-        limit = links.cj_limit(mat, top)
-        k_limit, c_limit = links.cj_limit_coefficients(mat, k, c)
+        ks, cs, limit, k_limit, c_limit = model.ks, model.cs, model.limit, model.kl, model.cl
     for j in built:
         a, b = int(a_of[j]), int(b_of[j])
         path = f"/World/Links/link_{j}"
         if mat.joint == "spring":
             joint = UsdPhysics.DistanceJoint.Define(stage, path)
             anchor = top.positions[a] - top.positions[b] if unity else np.zeros(3)
-            lo_j, hi_j = (max(lo, 0.0), hi) if unity else (top.rest_length[j],) * 2
-            joint.CreateMinDistanceAttr(float(lo_j))
-            joint.CreateMaxDistanceAttr(float(hi_j))
+            joint.CreateMinDistanceAttr(float(model.lo[j]))  # the law's range
+            joint.CreateMaxDistanceAttr(float(model.hi[j]))
             prim = joint.GetPrim()
             prim.AddAppliedSchema("PhysxPhysicsDistanceJointAPI")
             for name, kind, value in (
