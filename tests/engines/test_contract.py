@@ -128,6 +128,67 @@ def test_configurable_sheet_against_oracle(engine, fixed, node_mass, request):
     np.testing.assert_allclose(got, want.positions, atol=2e-3)
 
 
+# Deformed and moving: a 4x4 sheet 15 steps into its fall under its own weight. Unity's
+# range is narrow so that some springs act and some do not; the CJ's soft limit acts on the
+# links that stretch past 2 cm.
+LINK_FORCE_MATERIALS = {
+    "unity": dict(spring_model="unity", tolerance=0.002, freeze_rotation=True),
+    "axial": dict(spring_model="axial", freeze_rotation=True),
+    "configurable": dict(joint="configurable", linear_limit=0.02),
+}
+
+
+# Where an engine's link is not the law, measured, and why.
+LINK_FORCE_MISSES = {
+    ("mujoco", "configurable", "damper"): (
+        "MuJoCo's zero-length tendon damps the anchor error's length only (its rate along e); "
+        "the law damps every axis of e's rate (0.35 mN of 1.9 mN off here)"
+    ),
+}
+# msd's joints take the parent's anchor as turning at rho = R_b d0, not at the link vector
+# x_a - x_b (its step's linearisation): their damper is 0.2 % of the largest off here, and
+# with the soft limit acting its rest is 5e-5 off the oracle's (docs/oracle.md).
+LINK_FORCE_TOLERANCE = {("msd", "configurable", "damper"): 5e-3}
+
+
+@pytest.mark.parametrize("name", sorted(LINK_FORCE_MATERIALS))
+def test_link_forces_are_the_link_models(engine, name):
+    """Link by link, springs and dampers apart: the forces the engine applies (read back
+    from its joints, tendons or arrays) are the link model's at the engine's own state,
+    within 0.1 % of the largest."""
+    top = sm.grid((4, 4), size=(2, 2))
+    mat = sm.Material(k=50.0, c=2.0, node_gravity=True, node_mass=0.05,
+                      **LINK_FORCE_MATERIALS[name])  # fmt: skip
+    scene = Scene(top, mat)
+    sim = build(scene, engine, exact=False)
+    assert isinstance(sim, engines.LinkForces)
+    sim.step(15)
+    s = sim.state()
+    q, w = sim.node_rotations()
+    model = sm.links.model(top, mat)
+    want = {
+        "spring": -model.terms(s.node_positions, q, hessian=False).grad[:, 0],
+        "damper": -model.dampers(s.node_positions, q, s.node_velocities, w).grad[:, 0],
+    }
+    got = dict(zip(("spring", "damper"), sim.link_forces(), strict=True))
+    built = np.zeros(top.n_links, bool)
+    built[scene.acting_links()] = True
+    missed = []
+    for part in ("spring", "damper"):
+        assert np.isnan(got[part][~built]).all() and np.isfinite(got[part][built]).all()
+        scale = np.abs(want[part][built]).max()
+        assert scale > 1e-3, part  # the state is deformed and moving
+        tol = LINK_FORCE_TOLERANCE.get((engine, name, part), 1e-3)
+        off = np.abs(got[part][built] - want[part][built]).max()
+        if (engine, name, part) in LINK_FORCE_MISSES:
+            missed.append(part)
+            assert off > tol * scale, f"{engine} {name} {part} is the law now: drop the miss"
+        else:
+            assert off <= tol * scale, f"{engine} {name} {part}: {off:.3g} N of {scale:.3g} off"
+    if missed:
+        pytest.xfail("; ".join(LINK_FORCE_MISSES[engine, name, m] for m in missed))
+
+
 def test_box_on_ground_feels_its_weight(engine):
     scene = Scene(
         far_mesh(), sm.Material(), (Box(edge=0.4, mass=3.0, position=(5, 0, 0.25)),),

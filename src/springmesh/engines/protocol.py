@@ -220,11 +220,29 @@ class Tearing(Protocol):
         """(M,) bool in topology link order: the links broken so far."""
 
 
+@runtime_checkable
+class LinkForces(Protocol):
+    """The links' forces as the engine applies them, read back from its own joints, tendons
+    or arrays, link by link: what the contract sets against the link model (``links``)."""
+
+    def node_rotations(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 4) node orientations (w, x, y, z) and (N, 3) world angular velocities [rad/s]
+        (the identity and zeros where nodes do not turn)."""
+
+    def link_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """(M, 3) each link's spring force and (M, 3) its damper's force on its child (its
+        first node), world frame [N], in topology link order, at the current state; NaN for
+        a link the engine did not build (both ends fixed). The spring part is the link's
+        static law (for a Configurable Joint: its linear drive and soft limit), the damper
+        part its damping of the link's rate."""
+
+
 CAPABILITIES: dict[str, type] = {
     "runtime-edits": RuntimeEdits,
     "kinematic-bodies": KinematicBodies,
     "kinematic-paths": KinematicPaths,
     "tearing": Tearing,
+    "link-forces": LinkForces,
 }
 
 

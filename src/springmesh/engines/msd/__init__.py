@@ -16,7 +16,9 @@ from springmesh.scene import Scene
 
 SUMMARY = "springmesh's implicit solver: backward Euler, Newton-PCG, penalty contact with friction"
 PACKAGE = "numba"
-CAPABILITIES = ("runtime-edits", "kinematic-bodies", "kinematic-paths", "tearing")
+CAPABILITIES = (
+    "runtime-edits", "kinematic-bodies", "kinematic-paths", "tearing", "link-forces",
+)  # fmt: skip
 
 
 # Newton to round-off, in motion too: static measurements and the oracle checks.

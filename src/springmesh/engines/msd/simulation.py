@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from springmesh import links, measure
 from springmesh.engines.msd import Options
@@ -347,6 +348,46 @@ class MsdSimulation:
     def broken_links(self) -> np.ndarray:
         """(M,) bool in topology link order: the links broken so far."""
         return self._nodes.broken.copy()
+
+    # -- LinkForces -----------------------------------------------------------------------
+    def node_rotations(self) -> tuple[np.ndarray, np.ndarray]:
+        n = len(self._nodes.x)
+        if not self._n_rot:
+            return np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, 3))
+        return self._nodes.q.copy(), self._nodes.w.copy()
+
+    def link_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """Read back from the kernels' own link arrays (``Model.springs`` / ``joints``, in the
+        solver's order, with the coefficients as the last step left them), evaluated with
+        the laws the kernels call, as the kernels combine them: a spring's damper along its
+        vector while it acts; a joint's error and rate in the parent's frame, the rate with
+        the parent's anchor turning as rho = R_b d0 (the kernels' linearisation)."""
+        model, nodes = self._model, self._nodes
+        x, v = nodes.x, nodes.v
+        spring, damper = (np.full((self.scene.topology.n_links, 3), np.nan) for _ in range(2))
+        idx = model.link_index
+        s = model.springs
+        if len(s.a):
+            w = x[s.b] - x[s.a] - s.offset.T
+            acts = links.spring_acts_1(np.linalg.norm(w, axis=1), s.lo, s.hi)
+            # on the child a: -dE/dx_a = +dE/dw
+            spring[idx] = links.range_spring(w, s.lo, s.hi, s.k, hessian=False).grad
+            damper[idx] = links.axial_damper(w, v[s.b] - v[s.a], s.c, acts)[0]
+        j = model.joints
+        if len(j.a):
+            q, w_rot = self.node_rotations()
+            r_b = Rotation.from_quat(q[j.b], scalar_first=True).as_matrix()
+            rho = np.einsum("mij,jm->mi", r_b, j.d0)  # the anchor offset, turned with b
+            e = np.einsum("mji,mj->mi", r_b, x[j.a] - x[j.b] - rho)  # R_b^T (...) in b's frame
+            limit = float(j.limit[0])
+            g = links.linear_drive(e, j.k, False).grad
+            g = g + links.soft_limit(e, limit, j.kl, False).grad
+            rate = v[j.a] - v[j.b] + np.cross(rho, w_rot[j.b])
+            local = np.einsum("mji,mj->mi", r_b, rate)
+            coef = j.c[:, None] + j.cl[:, None] * links.soft_limit_acts(e, limit)
+            spring[idx] = -np.einsum("mij,mj->mi", r_b, g)
+            damper[idx] = -np.einsum("mij,mj->mi", r_b, coef * local)
+        return spring, damper
 
     def _layout(self) -> kernel.Layout:
         """Which unknowns are free, their inverse masses (the fallback descent's scale), the

@@ -18,6 +18,7 @@ everything already there.
 
 from __future__ import annotations
 
+import copy
 import functools
 
 import mujoco
@@ -282,6 +283,53 @@ class MujocoSimulation:
     def broken_links(self) -> np.ndarray:
         """(M,) bool in topology link order: the links broken so far."""
         return self._broken.copy()
+
+    # -- LinkForces -----------------------------------------------------------------------
+    def _forward(self):
+        """A copy of the data with every derived quantity of the current state (after a step
+        MuJoCo's tendon lengths are those before it); the simulation is not touched."""
+        d = copy.copy(self.data)
+        mujoco.mj_forward(self.model, d)
+        return d
+
+    def node_rotations(self) -> tuple[np.ndarray, np.ndarray]:
+        n = self.scene.topology.n_nodes
+        q = self._node_quats()
+        if q is None:
+            return np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, 3))
+        return q, self._forward().cvel[self._node_body, :3].copy()  # world angular velocity
+
+    def link_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """Read back from the tendons: each spatial tendon's passive force, its stiffness
+        beyond its spring length range and its damping of its rate, along its direction at
+        the child's site (the linear drive and the soft limit, radial, of a Configurable
+        Joint; the spring and, for Unity's, its separate damper tendon, of a Spring Joint)."""
+        m, d = self.model, self._forward()
+        spring, damper = (np.full((self.scene.topology.n_links, 3), np.nan) for _ in range(2))
+
+        def on_child(tendons):
+            """(B, 3) unit d length / d (child's site) and (B,) passive spring and damper
+            forces along the length, of each of these spatial tendons (two sites each)."""
+            adr = m.tendon_adr[tendons]
+            first, second = m.wrap_objid[adr], m.wrap_objid[adr + 1]
+            sep = d.site_xpos[first] - d.site_xpos[second]
+            u = sep / np.maximum(np.linalg.norm(sep, axis=1), 1e-300)[:, None]
+            length, (lo, hi) = d.ten_length[tendons], m.tendon_lengthspring[tendons].T
+            beyond = np.where(length > hi, length - hi, np.where(length < lo, length - lo, 0.0))
+            f_spring = -m.tendon_stiffness[tendons] * beyond
+            return u, f_spring, -m.tendon_damping[tendons] * d.ten_velocity[tendons]
+
+        u, f, c = on_child(self._ten_link)
+        spring[self._built] = f[:, None] * u
+        damper[self._built] = c[:, None] * u
+        if self._ten_limit is not None:
+            u, f, c = on_child(self._ten_limit)
+            spring[self._built] += f[:, None] * u
+            damper[self._built] += c[:, None] * u
+        if self._ten_damper is not None:
+            u, _, c = on_child(self._ten_damper)
+            damper[self._built] += c[:, None] * u
+        return spring, damper
 
     def state(self) -> State:
         d = self.data

@@ -14,7 +14,7 @@ from springmesh.scene import Scene
 
 SUMMARY = "PhysX 5 through SAPIEN: nodes as rigid bodies, links as distance or D6 joints"
 PACKAGE = "sapien"
-CAPABILITIES = ("runtime-edits", "kinematic-bodies", "tearing")
+CAPABILITIES = ("runtime-edits", "kinematic-bodies", "tearing", "link-forces")
 # Option sets that reports run side by side where an experiment compares solver settings.
 VARIANTS: tuple[dict, ...] = ({"profile": "unity"}, {"profile": "accurate"})
 

@@ -17,6 +17,7 @@ import functools
 import warnings
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from springmesh import links
 from springmesh.engines.physx import PROFILES, Options
@@ -143,6 +144,7 @@ class PhysxSimulation:
         active = ~(fixed[top.links[:, 0]] & fixed[top.links[:, 1]])
         joints = []
         d6_springs = self.options.spring_joint == "d6"
+        self._distance_limits: dict[int, tuple[float, float, float, float]] = {}
         for li in np.flatnonzero(active):
             a, b = (int(x) for x in top.links[li])
             child, parent = self.nodes[a], self.nodes[b]
@@ -167,6 +169,8 @@ class PhysxSimulation:
                 # its tolerance (SAPIEN fixes PhysX's tolerance at 0: this gives the same
                 # force k (d - max - tol) beyond the range).
                 j.set_limit(model.lo[li], model.hi[li], k[li], c[li])
+                # kept as set: SAPIEN reads back a distance joint's distance, not its limit
+                self._distance_limits[li] = (model.lo[li], model.hi[li], k[li], c[li])
             else:
                 j = px.PhysxDriveComponent(child)
                 j.set_parent(parent)
@@ -268,6 +272,63 @@ class PhysxSimulation:
     def broken_links(self) -> np.ndarray:
         """(M,) bool in topology link order: the links broken so far."""
         return self._broken.copy()
+
+    # -- LinkForces -----------------------------------------------------------------------
+    def _node_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        raw = np.frombuffer(self.system.pack(), np.float32).reshape(-1, 13)
+        s = raw[self._rows[: len(self.nodes)]].astype(np.float64)
+        return s[:, 0:4], s[:, 10:13]
+
+    def node_rotations(self) -> tuple[np.ndarray, np.ndarray]:
+        q, w = self._node_frames()
+        return q / np.linalg.norm(q, axis=1)[:, None], w
+
+    def link_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """Read back from the joints: a D6 joint's relative pose, drive target, drive and
+        limit stiffness and damping, under PhysX's drive law (per axis of the parent's joint
+        frame, k (target - x) + c (0 - v), the soft limit's k_l and c_l beyond it); a
+        distance joint's anchors and distance, with the limit and its spring as set (SAPIEN
+        reads back neither), damped along the distance's rate while the spring acts. The
+        velocities are the bodies' (float32 in PhysX)."""
+        top = self.scene.topology
+        s = self.state()
+        x, v = s.node_positions, s.node_velocities
+        q, w = self.node_rotations()
+        rot = Rotation.from_quat(q, scalar_first=True)
+        spring, damper = (np.full((top.n_links, 3), np.nan) for _ in range(2))
+        for li in np.flatnonzero(~self._unbuilt):
+            j = self.joints[self._joint_of[li]]
+            a, b = (int(n) for n in top.links[li])
+            r_b = rot[b].as_matrix()
+            anchor = j.get_pose_in_parent()
+            frame = r_b @ Rotation.from_quat(anchor.q, scalar_first=True).as_matrix()
+            at = x[b] + r_b @ anchor.p  # the parent's anchor
+            rate = v[a] - v[b] - np.cross(w[b], at - x[b])  # a's centre from the anchor's
+            if isinstance(j, px.PhysxDriveComponent):
+                e = frame.T @ (x[a] - at) - j.get_drive_target().p
+                q_local = frame.T @ (rate - np.cross(w[b], x[a] - at))  # in the turning frame
+                f, c = np.zeros(3), np.zeros(3)
+                for i, axis in enumerate("xyz"):
+                    k_i, c_i, _, _ = getattr(j, f"get_drive_property_{axis}")()
+                    low, high, kl, cl = getattr(j, f"get_limit_{axis}")()
+                    f[i] = k_i * e[i]
+                    c[i] = c_i
+                    past = e[i] - high if e[i] > high else (e[i] - low if e[i] < low else 0.0)
+                    if past and np.isfinite(high - low):
+                        f[i] += kl * past
+                        c[i] += cl
+                spring[li] = -frame @ f
+                damper[li] = -frame @ (c * q_local)
+            else:
+                lo, hi, k, c = self._distance_limits[li]
+                sep = x[a] - at
+                d = float(np.linalg.norm(sep))
+                n = sep / max(d, 1e-300)
+                past = d - hi if d >= hi else (d - lo if lo > 0 and d <= lo else 0.0)
+                spring[li] = -k * past * n
+                acts = d >= hi or (lo > 0 and d <= lo)
+                damper[li] = -c * float(n @ rate) * n if acts else 0.0
+        return spring, damper
 
     def set_node_forces(self, forces: np.ndarray | None) -> None:
         """External forces (N, 3) [N] on the nodes, applied at every step until changed;
