@@ -129,26 +129,23 @@ def test_configurable_sheet_against_oracle(engine, fixed, node_mass, request):
 
 
 # Deformed and moving: a 4x4 sheet 15 steps into its fall under its own weight. Unity's
-# range is narrow so that some springs act and some do not; the CJ's soft limit acts on the
-# links that stretch past 2 cm.
+# range is narrow so that some springs act and some do not; the CJ's soft limit (1.5 mm)
+# acts on 19 of the anchor errors' 216 components.
 LINK_FORCE_MATERIALS = {
     "unity": dict(spring_model="unity", tolerance=0.002, freeze_rotation=True),
     "axial": dict(spring_model="axial", freeze_rotation=True),
-    "configurable": dict(joint="configurable", linear_limit=0.02),
+    "configurable": dict(joint="configurable", linear_limit=0.0015),
 }
 
 
 # Where an engine's link is not the law, measured, and why.
 LINK_FORCE_MISSES = {
     ("mujoco", "configurable", "damper"): (
-        "MuJoCo's zero-length tendon damps the anchor error's length only (its rate along e); "
-        "the law damps every axis of e's rate (0.35 mN of 1.9 mN off here)"
+        "MuJoCo's zero-length tendon damps the anchor error's length only (its rate along e), "
+        "and its soft limit has no damper; the law damps every axis of e's rate, and c_l "
+        "beyond the limit (2.9 mN of 3.2 mN off here)"
     ),
 }
-# msd's joints take the parent's anchor as turning at rho = R_b d0, not at the link vector
-# x_a - x_b (its step's linearisation): their damper is 0.2 % of the largest off here, and
-# with the soft limit acting its rest is 5e-5 off the oracle's (docs/oracle.md).
-LINK_FORCE_TOLERANCE = {("msd", "configurable", "damper"): 5e-3}
 
 
 @pytest.mark.parametrize("name", sorted(LINK_FORCE_MATERIALS))
@@ -178,7 +175,7 @@ def test_link_forces_are_the_link_models(engine, name):
         assert np.isnan(got[part][~built]).all() and np.isfinite(got[part][built]).all()
         scale = np.abs(want[part][built]).max()
         assert scale > 1e-3, part  # the state is deformed and moving
-        tol = LINK_FORCE_TOLERANCE.get((engine, name, part), 1e-3)
+        tol = 1e-3
         off = np.abs(got[part][built] - want[part][built]).max()
         if (engine, name, part) in LINK_FORCE_MISSES:
             missed.append(part)
