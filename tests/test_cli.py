@@ -127,7 +127,7 @@ def test_a_piped_table_is_printed_whole(capsys):
 def test_simulate_names_its_engine_and_options(capsys):
     code, out, _ = run(
         capsys, "simulate", "grid", "--cells", "3", "3", "--joint", "configurable",
-        "--cube-mass", "0.5", "--profile", "accurate", "--max-time", "2", "--json",
+        "--cube-mass", "0.5", "--engine-option", "profile=accurate", "--max-time", "2", "--json",
     )  # fmt: skip
     d = json.loads(out)
     assert code == 0
@@ -143,7 +143,8 @@ def test_simulate_names_its_engine_and_options(capsys):
     [
         (["--engine", "bullet"], "engine"),
         (["--engine-option", "iterations=3"], "iterations"),
-        (["--profile", "fast"], "profile"),
+        (["--engine-option", "profile=fast"], "profile"),
+        (["--profile", "accurate"], "--engine-option profile="),  # an engine's option now
         (["--engine-option", "novalue"], "--engine-option"),
         (["--material", "joint=rope"], "joint"),
     ],

@@ -198,7 +198,7 @@ def test_grasp_command_rejects_bad_input(capsys):
     assert err.count("\n") == 0 and "gripper" in err and "robotiq-2f85" in err
     assert main(["grasp", "--video", "out.avi"]) == 2
     assert "video" in capsys.readouterr().err
-    assert main(["grasp", "--profile", "fast"]) == 2
+    assert main(["grasp", "--engine-option", "profile=fast"]) == 2
     err = capsys.readouterr().err
     assert "profile" in err and "accurate" in err
     assert main(["grasp", "--engine", "no-such-engine"]) == 2

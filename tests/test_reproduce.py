@@ -353,15 +353,15 @@ def test_engine_variants_are_parsed_and_checked_by_name():
     from springmesh.cli.run import engine_variants
     from springmesh.reproduce import DEFAULT_VARIANTS
 
-    v = engine_variants(["physx:spring_joint=d6,profile=accurate", "msd"], None, ["rtol=0.001"], ())
+    v = engine_variants(["physx:spring_joint=d6,profile=accurate", "msd"], ["rtol=0.001"], ())
     assert [e for e, _ in v] == ["physx", "msd"]
     assert (v[0][1]["spring_joint"], v[0][1]["profile"]) == ("d6", "accurate")
     assert v[1][1]["rtol"] == 0.001 and "rtol" not in v[0][1]  # only where the engine has it
-    defaults = engine_variants(None, None, [], DEFAULT_VARIANTS)
+    defaults = engine_variants(None, [], DEFAULT_VARIANTS)
     assert [e for e, _ in defaults] == ["physx", "physx", "msd"]
     with pytest.raises(ParameterError, match="bogus"):
-        engine_variants(["msd"], None, ["bogus=1"], ())
+        engine_variants(["msd"], ["bogus=1"], ())
     with pytest.raises(ParameterError, match="engine"):
-        engine_variants(["ode"], None, [], ())
+        engine_variants(["ode"], [], ())
     with pytest.raises(ParameterError, match="spring_joint"):
-        engine_variants(["physx:spring_joint=rope"], None, [], ())
+        engine_variants(["physx:spring_joint=rope"], [], ())

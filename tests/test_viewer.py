@@ -297,7 +297,7 @@ def test_view_command_serves_then_stops(tmp_path, capsys):
     assert main(["view", "--k", "-1", "--port", "0"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "k=-1.0" in err
-    assert main(["view", "--profile", "fast", "--port", "0"]) == 2
+    assert main(["view", "--engine-option", "profile=fast", "--port", "0"]) == 2
     assert "profile" in capsys.readouterr().err
     assert main(["view", "--grasp", "franka", "--port", "0"]) == 2
     assert "gripper" in capsys.readouterr().err

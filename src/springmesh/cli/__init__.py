@@ -74,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except typer.TyperException as e:  # usage errors: unknown option, bad value, missing ...
         msg = " ".join(e.format_message().split())
+        if getattr(e, "option_name", None) == "--profile":  # an engine's option since 2026-12
+            msg = "no option --profile: an engine's profile is --engine-option profile=NAME"
         typer.echo(f"springmesh: error: {msg}", err=True)
         return 2
 

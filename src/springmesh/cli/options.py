@@ -76,7 +76,6 @@ _MATERIAL_FIELD = {"radius": "collider_radius"}
 
 ENGINE_OPTIONS: list[tuple[str, Any, Any, str]] = [
     ("engine", str, DEFAULT_ENGINE, "Engine: " + ", ".join(ENGINES) + " (springmesh engines)."),
-    ("profile", str | None, None, "Engine profile, a shorthand for --engine-option profile=..."),
     ("engine_option", list[str] | None, None, "An engine option, KEY=VALUE (repeat)."),
 ]
 
@@ -170,14 +169,14 @@ def material_options(**defaults: Any):
 
 
 def _engine(v: dict[str, Any]) -> dict[str, Any]:
+    # Engine-specific settings (PhysX's profile, msd's tolerance, ...) only as the engine's
+    # own options: --engine-option KEY=VALUE, checked against that engine's Options.
     opts = parse_assignments("--engine-option", v["engine_option"] or [])
-    if v["profile"] is not None:
-        opts["profile"] = v["profile"]
     return {"engine": v["engine"], "engine_opts": opts}
 
 
 def engine_options(**defaults: Any):
-    """Adds --engine, --profile and --engine-option; the command gets ``engine`` and
+    """Adds --engine and --engine-option; the command gets ``engine`` and
     ``engine_opts`` (a dict, checked by :func:`checked_engine_options`)."""
     return _with_options(ENGINE_OPTIONS, _engine, defaults)
 

@@ -101,9 +101,6 @@ def reproduce(
             "msd, side by side in one report."
         ),
     ] = None,
-    profile: Annotated[
-        str | None, typer.Option(help="PhysX profile of every physx variant (--engine-option).")
-    ] = None,
     engine_option: Annotated[
         list[str] | None,
         typer.Option(help="KEY=VALUE for every variant whose engine has that option (repeat)."),
@@ -134,7 +131,7 @@ def reproduce(
     if workers < 1:
         raise ParameterError("workers", workers, "must be >= 1")
     check_backend(backend, workers, address)
-    variants = engine_variants(engine, profile, engine_option or [], DEFAULT_VARIANTS)
+    variants = engine_variants(engine, engine_option or [], DEFAULT_VARIANTS)
     report = run(
         out, full=full, workers=workers, progress=progress and not as_json,
         backend=backend, address=address, variants=variants,
@@ -148,12 +145,11 @@ def reproduce(
 
 def engine_variants(
     given: list[str] | None,
-    profile: str | None,
     assignments: list[str],
     default: Any,
 ) -> list[tuple[str, dict[str, Any]]]:
     """The engine variants of --engine (NAME or NAME:KEY=VALUE,...), each with its full
-    checked options; --profile and --engine-option go to every variant that has them, and
+    checked options; --engine-option goes to every variant that has it, and
     one that no variant has is refused by name."""
     from springmesh.engines import ENGINES
     from springmesh.errors import check_choice
@@ -166,8 +162,6 @@ def engine_variants(
     if not raw:
         raw = [(e, dict(o)) for e, o in default]
     common = parse_assignments("--engine-option", assignments)
-    if profile is not None:
-        common["profile"] = profile
     taken = set()
     variants = []
     for name, opts in raw:
