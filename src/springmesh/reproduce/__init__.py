@@ -17,6 +17,7 @@ from springmesh.reproduce.protocol import (
     paper_cases,
     quick_cases,
     run_cases,
+    run_tag,
     write_csv,
 )
 
@@ -53,7 +54,7 @@ def run_experiment(name: str, out: Path, engine: str, options: Mapping[str, Any]
     from springmesh.reproduce import experiments
 
     inputs = experiment_inputs(name, engine, options)
-    tag = "-".join([engine, *map(str, make_options(engine, options).to_dict().values())])
+    tag = run_tag(engine, make_options(engine, options).to_dict())
     path = out / "experiments" / f"{name}_{tag}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     try:

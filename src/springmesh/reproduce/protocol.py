@@ -10,7 +10,7 @@ import dataclasses
 import json
 import math
 import os
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -62,7 +62,7 @@ class Case:
         s = f"{self.joint}_c{self.cells}_m{self.cube_mass:g}_e{self.cube_edge:g}"
         if self.scale != 1.0:
             s += f"_s{self.scale:g}"
-        return s + f"_{self.engine}" + "".join(f"-{v}" for _, v in self.options)
+        return s + "_" + run_tag(self.engine, self.engine_options)
 
     @property
     def engine_options(self) -> dict[str, Any]:
@@ -75,6 +75,11 @@ class Case:
         d["engine_options"] = self.engine_options
         d["protocol_version"] = PROTOCOL_VERSION
         return d
+
+
+def run_tag(engine: str, options: Mapping[str, Any]) -> str:
+    """The engine and its options' values in a file name: ``physx-unity-distance``."""
+    return "-".join([engine, *map(str, options.values())])
 
 
 def paper_cases(
