@@ -3,7 +3,7 @@ protocol with 1 and 2 workers (figures in docs/sweeps.md).
 
 Run: .venv/bin/python benchmarks/bench_sweep.py [--engine msd] [--tasks 200] [--workers 1 2]
      [--skip-protocol]
-- overhead: ``--tasks`` tasks that do nothing, through springmesh.sweep.backends, after the
+- overhead: ``--tasks`` tasks that do nothing, through springmesh.cases.backends, after the
   backend has started (its start-up timed apart): the seconds each case costs on top of its
   own work.
 - protocol: the quick protocol's cases (reproduce's selection) on ``--engine``, run by
@@ -16,8 +16,8 @@ import argparse
 import tempfile
 import time
 
+from springmesh.cases import backends
 from springmesh.reproduce.protocol import quick_cases, run_cases
-from springmesh.sweep import backends
 
 
 def nothing(item: int) -> int:

@@ -2,15 +2,15 @@
 bad options."""
 
 import csv
-import json
 import shutil
 
 import pytest
 
+from springmesh import cases
 from springmesh.cli import main
 from springmesh.engines import describe
 from springmesh.errors import ParameterError
-from springmesh.reproduce import experiment_inputs, experiments, protocol, report, reproduce, tables
+from springmesh.reproduce import experiment_case, experiments, protocol, report, reproduce, tables
 from springmesh.reproduce.protocol import Case
 
 TINY = [
@@ -30,11 +30,9 @@ ACCURATE = {"profile": "accurate"}
 def _store_experiments(out, options, small):
     """Small experiments stored as a run of ``options`` would store them, so that
     reproduce reuses them instead of running the full-size ones."""
-    (out / "experiments").mkdir(exist_ok=True)
+    store = cases.Store(out, "experiments").prepare()
     for name, result in small.items():
-        record = {"inputs": experiment_inputs(name, "physx", options), "result": result}
-        path = out / "experiments" / f"{name}_physx-{options['profile']}-distance.json"
-        path.write_text(json.dumps(record))
+        store.put(experiment_case(name, "physx", options), result)
 
 
 @pytest.fixture(scope="module")
@@ -233,9 +231,16 @@ def test_rerun_skips_finished_cases_and_resumes_after_interruption(tiny_run, mon
 def test_changed_inputs_are_not_reused(tmp_path):
     case = Case("cj", 5, 1.0, 4.0)
     row = protocol.run_case(case)
-    stale = dict(row, protocol_version=0)
-    (tmp_path / "cases").mkdir()
-    (tmp_path / "cases" / f"{case.id}.json").write_text(json.dumps(stale))
+    store = cases.Store(tmp_path).prepare()
+    store.put(case.stored(), row)
+    assert protocol.load_done(case, tmp_path) == row
+    # the same record under an older protocol, or with other inputs: not reused
+    old = cases.Case("reproduce", case.inputs(), protocol.PROTOCOL_VERSION - 1, name=case.id)
+    store.put(old, row)
+    assert protocol.load_done(case, tmp_path) is None
+    other = cases.Case("reproduce", {**case.inputs(), "cells": 6}, protocol.PROTOCOL_VERSION,
+                       name=case.id)  # fmt: skip
+    store.put(other, row)
     assert protocol.load_done(case, tmp_path) is None
 
 

@@ -11,11 +11,11 @@ import time
 import pyarrow.parquet as pq
 import pytest
 
+from springmesh.cases.backends import run_tasks
 from springmesh.cli import main
 from springmesh.errors import ParameterError
 from springmesh.sweep import case as case_mod
 from springmesh.sweep import parse, run_study
-from springmesh.sweep.backends import run_tasks
 from springmesh.sweep.results import summary
 
 ray = pytest.importorskip("ray")
@@ -352,10 +352,10 @@ def test_a_killed_drivers_ray_helpers_do_not_outlive_it():
     import subprocess
     import time
 
-    from springmesh.sweep.reaper import _stat
+    from springmesh.cases.reaper import _stat
 
     code = (
-        "import os, sys, time; from springmesh.sweep import backends, reaper; "
+        "import os, sys, time; from springmesh.cases import backends, reaper; "
         "backends.ray_init(1, None); time.sleep(3); "
         "print(' '.join(map(str, reaper.descendants(os.getpid()))), flush=True); "
         "os.kill(os.getpid(), 9)"

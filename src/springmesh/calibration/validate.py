@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from springmesh import engines
+from springmesh import cases, engines
 from springmesh.calibration.homogenise import Continuum, homogenise
 from springmesh.errors import ParameterError, SimulationError
 from springmesh.material import Material
@@ -485,15 +485,14 @@ def run(
     engine: str = "msd",
     options: Mapping[str, Any] | None = None,
     cells: Sequence[int] = DEFAULT_CELLS,
-    cases: Sequence[str] | None = None,
+    only: Sequence[str] | None = None,
     progress: bool = True,
+    workers: int = 1,
 ) -> Path:
-    """Every case (or ``cases``) at every resolution on ``engine``; ``out/validation.md``
-    with plots, and one record per case in ``out/validation/`` (a rerun with the same
-    inputs reuses it)."""
-    from springmesh.io import atomic_write_text
-
-    names = list(CASES) if cases is None else list(cases)
+    """Every case (or those named in ``only``) at every resolution on ``engine``, ``workers``
+    at once; ``out/validation.md`` with plots, and one record per case in
+    ``out/validation/`` (``springmesh.cases``: a rerun with the same inputs reuses it)."""
+    names = list(CASES) if only is None else list(only)
     for name in names:
         if name not in CASES:
             raise ParameterError("case", name, "must be one of " + ", ".join(CASES))
@@ -502,27 +501,25 @@ def run(
         if not 2 <= c <= 200:
             raise ParameterError("cells", c, "must be from 2 to 200 per side")
     opts = engines.precise_options(engine) if options is None else dict(options)
-    engines.make_options(engine, opts)  # a bad option is refused before anything runs
-    out = Path(out)
-    (out / "validation").mkdir(parents=True, exist_ok=True)
-    results = []
-    for name in names:
-        inputs = {"case": name, "engine": engine, "options": opts, "cells": cells,
-                  "version": VALIDATION_VERSION}  # fmt: skip
-        path = out / "validation" / f"{name}_{engine}.json"
-        try:
-            stored = json.loads(path.read_text())
-            if stored.get("inputs") == inputs:
-                results.append(stored["result"])
-                continue
-        except (OSError, ValueError, AttributeError, KeyError):
-            pass
-        if progress:
-            print(f"validate: {name} on {engine} at {cells} cells", file=sys.stderr, flush=True)
-        result = run_case(name, cells, engine, opts)
-        atomic_write_text(path, json.dumps({"inputs": inputs, "result": result}))
-        results.append(result)
-    return write_report(results, out)
+    full = engines.make_options(engine, opts).to_dict()  # a bad option is refused here
+    store = cases.Store(out, "validation").prepare()
+    todo = [
+        cases.Case("validate", {"case": name, "engine": engine, "options": full, "cells": cells},
+                   VALIDATION_VERSION, name=f"{name}_{engine}")
+        for name in names
+    ]  # fmt: skip
+
+    def done(case: cases.Case, result: dict[str, Any], reused: bool) -> None:
+        if progress and not reused:
+            print(f"validate: {case.inputs['case']} on {engine} at {cells} cells: done",
+                  file=sys.stderr, flush=True)  # fmt: skip
+
+    results = cases.run(todo, _run_one, store, on_done=done, workers=workers)
+    return write_report([results[c.key] for c in todo], Path(out))
+
+
+def _run_one(inputs: Mapping[str, Any]) -> dict[str, Any]:
+    return run_case(inputs["case"], inputs["cells"], inputs["engine"], inputs["options"])
 
 
 VALIDATION_VERSION = 1

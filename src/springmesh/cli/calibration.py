@@ -277,6 +277,7 @@ def validate(
         list[str] | None, typer.Option(help="Only these cases (repeat; default: all).")
     ] = None,
     progress: Annotated[bool, typer.Option(help="Say which case runs, on stderr.")] = True,
+    workers: Annotated[int, typer.Option(help="Cases running at once.")] = 1,
     as_json: JsonOut = False,
 ) -> None:
     """The lattice against continuum mechanics: patch tests, membranes (Hencky, point load,
@@ -285,5 +286,9 @@ def validate(
     from springmesh.calibration import validate as v
 
     opts = checked_engine_options(engine, engine_opts) if engine_opts else None
-    path = v.run(out, engine, opts, cells or v.DEFAULT_CELLS, case, progress and not as_json)
+    if workers < 1:
+        raise ParameterError("workers", workers, "must be >= 1")
+    path = v.run(
+        out, engine, opts, cells or v.DEFAULT_CELLS, case, progress and not as_json, workers
+    )
     emit({"report": str(path), "engine": engine}, as_json)

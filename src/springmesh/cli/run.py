@@ -124,9 +124,9 @@ def reproduce(
     physx with D6 drives under its accurate profile, and msd; finished cases are kept in OUT
     and skipped on a rerun (a case is reused only with the same engine and options).
     """
+    from springmesh.cases.backends import check_backend
     from springmesh.reproduce import DEFAULT_VARIANTS
     from springmesh.reproduce import reproduce as run
-    from springmesh.sweep.backends import check_backend
 
     if workers < 1:
         raise ParameterError("workers", workers, "must be >= 1")

@@ -33,7 +33,7 @@ def sweep(
     """Run a parameter study: every case of STUDY not already in OUT, then its tables
     (results.parquet, results.csv). A rerun computes only what is missing."""
     from springmesh import sweep as sw
-    from springmesh.sweep import backends
+    from springmesh.cases import backends
     from springmesh.sweep.results import summary as summarise
 
     if summary is not None:

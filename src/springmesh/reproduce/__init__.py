@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from springmesh import engines
+from springmesh import cases, engines
 from springmesh.engines import DEFAULT_ENGINE, make_options
-from springmesh.io import atomic_write_text
 from springmesh.reproduce.protocol import (
     Case,
     other_engine_records,
@@ -48,24 +46,28 @@ def experiment_inputs(name: str, engine: str, options: Mapping[str, Any]) -> dic
     return {"engine": engine, "options": opts}
 
 
+def experiment_case(name: str, engine: str, options: Mapping[str, Any]) -> cases.Case:
+    """The stored case of one experiment: ``experiments/NAME_ENGINE-OPTIONS.json``."""
+    tag = run_tag(engine, make_options(engine, options).to_dict())
+    inputs = experiment_inputs(name, engine, options)
+    return cases.Case("experiment", inputs, EXPERIMENT_VERSION, name=f"{name}_{tag}")
+
+
 def run_experiment(name: str, out: Path, engine: str, options: Mapping[str, Any]) -> dict:
-    """Run one experiment unless its result is stored with the same inputs; store it
-    atomically (``out/experiments/NAME_ENGINE.json``)."""
+    """Run one experiment unless its result is stored with the same inputs (``cases.Store``
+    in ``out/experiments``, written atomically)."""
     from springmesh.reproduce import experiments
 
-    inputs = experiment_inputs(name, engine, options)
-    tag = run_tag(engine, make_options(engine, options).to_dict())
-    path = out / "experiments" / f"{name}_{tag}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        stored = json.loads(path.read_text())
-        if stored.get("inputs") == inputs:
-            return stored["result"]
-    except (OSError, json.JSONDecodeError, AttributeError, KeyError):
-        pass
-    result = getattr(experiments, EXPERIMENTS[name])(**inputs)
-    atomic_write_text(path, json.dumps({"inputs": inputs, "result": result}))
+    case = experiment_case(name, engine, options)
+    store = cases.Store(out, "experiments").prepare()
+    result = store.get(case)
+    if result is None:
+        result = getattr(experiments, EXPERIMENTS[name])(**case.inputs)
+        store.put(case, result)
     return result
+
+
+EXPERIMENT_VERSION = 1
 
 
 # The main job's engine variants: the paper's construction; PhysX holding the SJ bed, as D6

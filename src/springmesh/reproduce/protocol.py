@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from springmesh import cases
 from springmesh.engines import DEFAULT_ENGINE, make_options
 from springmesh.errors import ParameterError, check_choice, check_positive
 from springmesh.io import atomic_write_text
@@ -69,12 +70,17 @@ class Case:
         return dict(self.options)
 
     def inputs(self) -> dict[str, Any]:
-        """What the case's record must match to be reused on a rerun (JSON values)."""
+        """The case's inputs as JSON values, every engine option spelled out."""
         d = dataclasses.asdict(self)
         del d["options"]
         d["engine_options"] = self.engine_options
         d["protocol_version"] = PROTOCOL_VERSION
         return d
+
+    def stored(self) -> cases.Case:
+        """The case as the store keeps it (file: its id; reused with the same inputs and
+        protocol version)."""
+        return cases.Case("reproduce", self.inputs(), PROTOCOL_VERSION, name=self.id)
 
 
 def run_tag(engine: str, options: Mapping[str, Any]) -> str:
@@ -172,10 +178,6 @@ def run_case(case: Case, max_time: float = 60.0) -> dict[str, Any]:
     return row
 
 
-def _save(row: dict[str, Any], out: Path) -> None:
-    atomic_write_text(out / "cases" / f"{row['id']}.json", json.dumps(row))
-
-
 CASE_KEY = ("joint", "cells", "cube_mass", "cube_edge", "scale")
 
 
@@ -185,11 +187,8 @@ def other_engine_records(out: Path, rows: Sequence[dict[str, Any]]) -> list[dict
     mine = {(r.get("engine"), json.dumps(r.get("engine_options"), sort_keys=True)) for r in rows}
     wanted = {tuple(r.get(k) for k in CASE_KEY) for r in rows}
     found = []
-    for path in sorted((Path(out) / "cases").glob("*.json")):
-        try:
-            r = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
-            continue  # a record being written by another run, or damaged: not compared
+    for record in cases.Store(out).records("reproduce"):
+        r = record["result"]
         run = (r.get("engine"), json.dumps(r.get("engine_options"), sort_keys=True))
         if run not in mine and tuple(r.get(k) for k in CASE_KEY) in wanted:
             found.append(r)
@@ -197,13 +196,8 @@ def other_engine_records(out: Path, rows: Sequence[dict[str, Any]]) -> list[dict
 
 
 def load_done(case: Case, out: Path) -> dict[str, Any] | None:
-    """The stored record of ``case``, if there is one with the same inputs."""
-    path = out / "cases" / f"{case.id}.json"
-    try:
-        row = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    return row if all(row.get(k) == v for k, v in case.inputs().items()) else None
+    """The stored record of ``case``, if there is one with the same inputs (cases.Store)."""
+    return cases.Store(out).get(case.stored())
 
 
 def failed_row(case: Case, reason: str) -> dict[str, Any]:
@@ -222,7 +216,7 @@ def _run_one(job: tuple[Case, float]) -> dict[str, Any]:
 
 
 def run_cases(
-    cases: Sequence[Case],
+    todo_cases: Sequence[Case],
     out: str | os.PathLike,
     workers: int = 2,
     max_time: float = 60.0,
@@ -231,46 +225,40 @@ def run_cases(
     backend: str = "local",
     address: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every case not already stored in ``out`` on ``backend`` (local processes, or Ray:
-    see springmesh.sweep.backends); every record. The driver writes each record as it
+    """Every case's record: those stored in ``out/cases`` reused, the others run on
+    ``backend`` (local processes or Ray; ``cases.run``), the driver storing each as it
     arrives. A case whose worker raised is recorded in the result, not stored, so that a
     rerun tries it again."""
-    from springmesh.sweep.backends import check_backend, run_tasks
-
-    check_backend(backend, workers, address)
-    out = Path(out)
-    (out / "cases").mkdir(parents=True, exist_ok=True)
-    rows = {c.id: r for c in cases if (r := load_done(c, out)) is not None}
-    todo = [c for c in cases if c.id not in rows]
+    store = cases.Store(out).prepare()
+    stored = {c.id: c.stored() for c in todo_cases}
+    by_key = {stored[c.id].key: c for c in todo_cases}
     # Big meshes first, so that the pool does not end waiting on one long case.
-    todo.sort(key=lambda c: (-c.cells, c.joint != "cj", c.id))
+    order = sorted(todo_cases, key=lambda c: (-c.cells, c.joint != "cj", c.id))
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(cases), initial=len(rows), unit="case", desc="reproduce")
+        bar = tqdm(total=len(todo_cases), unit="case", desc="reproduce")
 
-    def done(i: int, row: dict[str, Any]) -> None:
-        _save(row, out)
-        finish(row)
-
-    def error(i: int, reason: str) -> None:
-        finish(failed_row(todo[i], f"failed: {reason}"))
-
-    def finish(row: dict[str, Any]) -> None:
-        rows[row["id"]] = row
+    def done(case: cases.Case, row: dict[str, Any], reused: bool) -> None:
         if bar:
             bar.update()
         if on_done:
             on_done(row)
 
+    def error(case: cases.Case, reason: str) -> dict[str, Any]:  # not stored: rerun next time
+        return failed_row(by_key[case.key], f"failed: {reason}")
+
     try:
-        jobs = [(c, max_time) for c in todo]
-        run_tasks(_run_one, jobs, done, error, backend=backend, workers=workers, address=address)
+        rows = cases.run(
+            [stored[c.id] for c in order], _run_one, store,
+            payload=lambda c: (by_key[c.key], max_time), keep=lambda row: True,
+            on_done=done, on_error=error, backend=backend, workers=workers, address=address,
+        )  # fmt: skip
     finally:
         if bar:
             bar.close()
-    return [rows[c.id] for c in cases]
+    return [rows[stored[c.id].key] for c in todo_cases]
 
 
 CSV_COLUMNS = (

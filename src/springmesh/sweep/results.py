@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from springmesh import cases
 from springmesh.errors import ParameterError
 from springmesh.io import atomic_write_bytes, atomic_write_text
 from springmesh.sweep.study import Case, Study
@@ -35,14 +36,9 @@ def case_row(case: Case, row: dict[str, Any]) -> dict[str, Any]:
 
 
 def load_record(out: Path, case: Case) -> dict[str, Any] | None:
-    """The stored row of ``case``, if its record is there with the same inputs."""
-    try:
-        rec = json.loads((out / "cases" / f"{case.id}.json").read_text())
-    except (OSError, ValueError):
-        return None
-    if not isinstance(rec, dict) or rec.get("inputs") != case.inputs:
-        return None
-    row = rec.get("row")
+    """The stored row of ``case``, if its record is there with the same inputs
+    (``cases.Store``)."""
+    row = cases.Store(out).get(case.stored())
     return case_row(case, row) if isinstance(row, dict) and "status" in row else None
 
 

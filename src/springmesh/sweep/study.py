@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 import inspect
 import itertools
 import json
@@ -22,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from springmesh import cases
 from springmesh.errors import ParameterError, SpringmeshError, check_choice, check_int
 from springmesh.sweep.case import named as _named
 
@@ -33,6 +33,10 @@ RANDOM_SPECS = ("uniform", "loguniform", "choice")
 GRID_SPECS = ("values", "range", "logrange")
 
 
+# The version of a study case's inputs and records: a record of another is not reused.
+STUDY_VERSION = 2  # 2: records kept by springmesh.cases
+
+
 @dataclasses.dataclass(frozen=True)
 class Case:
     """One computation of a study: ``inputs`` (JSON values) and the varied values."""
@@ -41,14 +45,13 @@ class Case:
     inputs: dict[str, Any]
     varied: dict[str, Any]  # dotted key -> value, for the result row
 
+    def stored(self) -> cases.Case:
+        """The case as the store keeps it (``cases/<key>.json``)."""
+        return cases.Case("sweep", self.inputs, STUDY_VERSION)
+
     @property
     def id(self) -> str:
-        return case_hash(self.inputs)
-
-
-def case_hash(inputs: Mapping[str, Any]) -> str:
-    text = json.dumps(inputs, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
+        return self.stored().key
 
 
 @dataclasses.dataclass(frozen=True)

@@ -121,12 +121,12 @@ _reaper: subprocess.Popen | None = None
 
 def _start_reaper() -> None:
     """The watcher that ends this local Ray instance's helpers if this driver is killed
-    (``springmesh.sweep.reaper``: they outlived a ``kill -9`` by a minute otherwise)."""
+    (``springmesh.cases.reaper``: they outlived a ``kill -9`` by a minute otherwise)."""
     global _reaper
     if sys.platform != "linux" or (_reaper is not None and _reaper.poll() is None):
         return
     _reaper = subprocess.Popen(
-        [sys.executable, "-m", "springmesh.sweep.reaper", str(os.getpid())],
+        [sys.executable, "-m", "springmesh.cases.reaper", str(os.getpid())],
         stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         start_new_session=True,  # not in the terminal's group: a Ctrl-C is the driver's
     )  # fmt: skip

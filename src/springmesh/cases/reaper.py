@@ -7,7 +7,7 @@ sweep's driver they lived 62-63 s more, about 170 MB. This watcher, started besi
 Ray instance, learns the driver's Ray processes while it lives; when its pipe from the driver
 closes without the word ``done`` (the driver died), it kills those still alive.
 
-Run as ``python -m springmesh.sweep.reaper DRIVER_PID``; Linux only (it reads /proc).
+Run as ``python -m springmesh.cases.reaper DRIVER_PID``; Linux only (it reads /proc).
 """
 
 from __future__ import annotations
