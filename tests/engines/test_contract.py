@@ -198,6 +198,32 @@ def test_box_on_ground_feels_its_weight(engine):
     assert sim.contact_forces()[0] == pytest.approx([0, 0, 3.0 * GRAVITY], abs=0.05 * 3 * GRAVITY)
 
 
+def test_coulomb_friction_holds_below_its_limit_and_slides_above(engine):
+    """A four-node mesh resting on the ground, pushed sideways by node forces: half the
+    friction limit (mu m g per node) holds it, twice the limit slides it at (F/m - mu g).
+    Measured over 1 s: msd on both to round-off; PhysX creeps 19 mm held and slides 1 %
+    fast, MuJoCo (soft contacts) creeps 3 mm and slides 3.5 % fast."""
+    mu, m, r = 0.5, 0.1, 0.1
+    top = sm.grid((1, 1), size=(1, 1))
+    mat = sm.Material(fixed="none", node_gravity=True, node_mass=m, collider_radius=r,
+                      friction=mu, k=100.0, c=5.0)  # fmt: skip
+    moved = {}
+    for ratio in (0.5, 2.0):
+        sim = build(Scene(top, mat, ground=Ground(height=-r, friction=mu)), engine, exact=False)
+        sim.step(50)  # resting on the ground
+        start = sim.state().node_positions[:, 0].mean()
+        push = np.zeros((top.n_nodes, 3))
+        push[:, 0] = ratio * mu * m * GRAVITY
+        sim.set_node_forces(push)
+        sim.step(100)
+        s = sim.state()
+        moved[ratio] = s.node_positions[:, 0].mean() - start
+        if ratio > 1:
+            want = (ratio - 1.0) * mu * GRAVITY * 1.0  # the speed after 1 s of sliding
+            assert s.node_velocities[:, 0].mean() == pytest.approx(want, rel=0.05)
+    assert abs(moved[0.5]) < 0.02 * moved[2.0]
+
+
 def test_pinned_nodes_stay_put(engine):
     top = sm.grid((4, 4), size=(4, 4))
     pins = np.zeros(top.n_nodes, bool)
