@@ -265,3 +265,17 @@ def test_the_tendons_are_hidden_from_rendering_by_default():
         m, d, mujoco.MjvOption(), None, mujoco.MjvCamera(), mujoco.mjtCatBit.mjCAT_ALL, scn
     )
     assert scn.ngeom == scene.topology.n_nodes  # the node spheres alone: no tendons, sites
+
+
+def test_a_soft_limit_that_acts_is_flagged_by_name():
+    # MuJoCo's CJ soft limit is radial and undamped where the law's is per axis and damped:
+    # where it acts, the diagnostics say so (the contract's link-by-link test measures it).
+    top = sm.grid((4, 4), size=(2, 2))
+    for limit, flagged in ((0.0015, True), (None, False)):
+        mat = sm.Material(k=50.0, c=2.0, node_gravity=True, node_mass=0.05,
+                          joint="configurable", linear_limit=limit)  # fmt: skip
+        sim = engines.build(Scene(top, mat), "mujoco")
+        sim.step(15)
+        said = [w for w in sim.diagnostics.warnings if "soft linear limit" in w]
+        assert bool(said) == flagged
+        assert not said or ("radial" in said[0] and "per axis" in said[0])

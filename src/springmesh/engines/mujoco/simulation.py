@@ -398,7 +398,8 @@ class MujocoSimulation:
     @property
     def diagnostics(self) -> StepDiagnostics:
         """How far to trust the answer: the stiffest link against MuJoCo's explicit springs
-        at its step, and rotating nodes near their hinges' lock (checked when asked)."""
+        at its step, rotating nodes near their hinges' lock, and a Configurable Joint's soft
+        limit acting, where MuJoCo's differs from the law (checked when asked)."""
         k_max, _ = self.scene.stiffest_link()
         h = self.model.opt.timestep
         stiffness = h * float(np.sqrt(k_max / self.scene.material.node_mass))
@@ -423,6 +424,15 @@ class MujocoSimulation:
                 warnings.append(
                     f"a node has turned {np.degrees(middle):.0f} deg about its middle hinge: "
                     "near 90 deg its hinges lock and its angular drive is no longer the law's"
+                )
+        if self._ten_limit is not None:
+            # where the Configurable Joint's soft limit acts, MuJoCo's is not the law's
+            length = self.data.ten_length[self._ten_limit]
+            beyond = int((length > self._links.limit).sum())
+            if beyond:
+                warnings.append(
+                    f"the soft linear limit acts on {beyond} links: MuJoCo's is radial (on |e|) "
+                    "and undamped, the law's acts per axis with its damper (docs/oracle.md)"
                 )
         return StepDiagnostics(stiffness, tuple(warnings))
 
