@@ -82,12 +82,20 @@ def test_hanging_chain_against_oracle(engine, model, n):
     np.testing.assert_allclose(sag_got, sag_want, rtol=0.02)
 
 
+@pytest.mark.parametrize("model", ["axial", "unity"])
 @pytest.mark.parametrize("cells, size, edge, mass", [(6, 6, 2.0, 1.0), (5, 20, 4.0, 10.0)])
-def test_mesh_under_cube_against_oracle(engine, cells, size, edge, mass):
-    # Axial Spring Joints: the construction every engine realises exactly. (PhysX's PGS does
-    # not solve Unity's off-centre anchors under a load; see docs/engine.md.)
+def test_mesh_under_cube_against_oracle(engine, cells, size, edge, mass, model, request):
+    # Spring Joints under a load. PhysX's PGS does not solve Unity's off-centre anchors under
+    # a cube (measured: not settled in 60 s on 6x6, the load lost on 5x5; docs/engine.md).
+    # msd and MuJoCo: within 0.02 % of the oracle on 5x5, and both +1.72 % on 6x6, with or
+    # without friction, settled to 1e-5 m/s: Unity's tolerance is a 25 mm dead band in which
+    # a link pulls on nothing, so the rest there is not unique (1 mm of D_mean here).
+    if engine == "physx" and model == "unity":
+        request.applymarker(pytest.mark.xfail(
+            strict=True, reason="PhysX's distance joints lose or never rest under the cube"
+        ))  # fmt: skip
     top = sm.grid((cells, cells), size=(size, size))
-    mat = sm.Material(spring_model="axial", freeze_rotation=True)
+    mat = sm.Material(spring_model=model, freeze_rotation=True)
     scene = Scene(top, mat, (Box(edge=edge, mass=mass),))
     result, sim = run_scene(scene, engine, None, RestCriterion())
     assert result.settled, result.reason
