@@ -69,9 +69,9 @@ def count_runs(monkeypatch) -> list[str]:
     calls: list[str] = []
     real = protocol.run_case
 
-    def counting(case, max_time=60.0):
+    def counting(case, max_time=60.0, oracle_result=None):
         calls.append(case.id)
-        return real(case, max_time)
+        return real(case, max_time, oracle_result)
 
     monkeypatch.setattr(protocol, "run_case", counting)
     return calls
@@ -370,3 +370,22 @@ def test_engine_variants_are_parsed_and_checked_by_name():
         engine_variants(["ode"], [], ())
     with pytest.raises(ParameterError, match="spring_joint"):
         engine_variants(["physx:spring_joint=rope"], [], ())
+
+
+def test_a_scenes_oracle_is_solved_once_for_every_engine_variant(tmp_path, monkeypatch):
+    solved = []
+    real = protocol.run_oracle
+
+    def counting(inputs):
+        solved.append(inputs)
+        return real(inputs)
+
+    monkeypatch.setattr(protocol, "run_oracle", counting)
+    variants = [Case("cj", 5, 1.0, 4.0), Case("cj", 5, 1.0, 4.0, engine="msd")]
+    rows = protocol.run_cases(variants, tmp_path, workers=1, progress=False)
+    assert len(solved) == 1 and solved[0]["model"] == "configurable"
+    assert rows[0]["oracle_d_mean"] == rows[1]["oracle_d_mean"] > 0
+    assert len(list((tmp_path / "oracles").glob("*.json"))) == 1
+    protocol.run_cases([Case("cj", 5, 1.0, 4.0, engine="msd", options=(("rtol", 1e-3),))],
+                       tmp_path, workers=1, progress=False)  # fmt: skip
+    assert len(solved) == 1  # a third variant later: the stored oracle

@@ -34,6 +34,10 @@ from springmesh.errors import ParameterError, SimulationError, check_choice
 from springmesh.scene import Box, Scene
 
 _UP = np.array([1.0, 0.0, 0.0, 0.0])  # the identity quaternion (w, x, y, z)
+# SuperLU's column ordering for the Newton matrix: minimum degree on A^T A. Measured on the
+# 50-cell CJ bed's matrix (14,407 unknowns, 0.70 M entries): 0.40 s a solve, against 1.0 s
+# with the default (COLAMD) and 2.6 s with MMD on A^T + A.
+PERMUTATION = "MMD_ATA"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -306,7 +310,7 @@ def _newton(fun, moved, largest, state, kappa, rtol, max_iter, scale, max_move):
         # from a regularisation that only keeps it invertible.
         for shift in 1e-8 * scale * 10.0 ** np.arange(0, 12, 2):
             try:
-                step = spl.spsolve(h + shift * eye, -g)
+                step = spl.spsolve(h + shift * eye, -g, permc_spec=PERMUTATION)
             except RuntimeError:
                 continue
             if np.all(np.isfinite(step)) and g @ step < 0:

@@ -123,9 +123,34 @@ def build_scene(case: Case):
     return Scene(top, mat, (cube,))
 
 
-def run_case(case: Case, max_time: float = 60.0) -> dict[str, Any]:
-    """Run one case in its engine, and its oracle; a JSON record."""
+ORACLE_VERSION = 1
+
+
+def oracle_case(case: Case) -> cases.Case:
+    """The oracle of ``case``'s scene: one for all the engine variants that run it, kept in
+    ``out/oracles`` (the CJ's at 50 cells takes about a minute)."""
+    inputs: dict[str, Any] = {k: getattr(case, k) for k in CASE_KEY}
+    inputs.update(model=ORACLE_MODEL[case.joint], load="guided")
+    name = case.id.rsplit("_", 1)[0]  # the case's id without its engine
+    return cases.Case("oracle", inputs, ORACLE_VERSION, name=name)
+
+
+def run_oracle(inputs: dict[str, Any]) -> dict[str, Any]:
+    """The oracle of one scene of the protocol: D_mean, K_eq and the centre-line profile."""
     from springmesh import measure, oracle
+
+    scene = build_scene(Case(*(inputs[k] for k in CASE_KEY)))
+    o = oracle.solve(scene, spring_model=inputs["model"], load=inputs["load"])
+    _, w = measure.centre_line_profile(scene.topology.positions, o.positions)
+    return {"d_mean": o.d_mean, "k_eq": o.k_eq, "profile_w": w.tolist()}
+
+
+def run_case(
+    case: Case, max_time: float = 60.0, oracle_result: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Run one case in its engine, beside its oracle (``oracle_result``: the one its scene's
+    oracle case stored; None: solved here); a JSON record."""
+    from springmesh import measure
     from springmesh.errors import SimulationError
     from springmesh.experiment import run_scene
     from springmesh.rest import RestCriterion
@@ -165,13 +190,12 @@ def run_case(case: Case, max_time: float = 60.0) -> dict[str, Any]:
         profile_w=w.tolist(),
     )
     if case.joint in ORACLE_MODEL:
-        o = oracle.solve(scene, spring_model=ORACLE_MODEL[case.joint], load="guided")
-        ox, ow = measure.centre_line_profile(top.positions, o.positions)
+        o = oracle_result or run_oracle(oracle_case(case).inputs)
         row.update(
-            oracle_d_mean=o.d_mean,
-            oracle_k_eq=o.k_eq,
-            oracle_rel_err=(result.d_mean / o.d_mean - 1.0) if ok and o.d_mean > 0 else None,
-            oracle_profile_w=ow.tolist(),
+            oracle_d_mean=o["d_mean"],
+            oracle_k_eq=o["k_eq"],
+            oracle_rel_err=(result.d_mean / o["d_mean"] - 1.0) if ok and o["d_mean"] > 0 else None,
+            oracle_profile_w=o["profile_w"],
         )
     else:
         row.update(oracle_d_mean=None, oracle_k_eq=None, oracle_rel_err=None)
@@ -211,7 +235,7 @@ def failed_row(case: Case, reason: str) -> dict[str, Any]:
     return row
 
 
-def _run_one(job: tuple[Case, float]) -> dict[str, Any]:
+def _run_one(job: tuple[Case, float, dict[str, Any] | None]) -> dict[str, Any]:
     return run_case(*job)
 
 
@@ -232,6 +256,17 @@ def run_cases(
     store = cases.Store(out).prepare()
     stored = {c.id: c.stored() for c in todo_cases}
     by_key = {stored[c.id].key: c for c in todo_cases}
+    # The oracles first, one per scene whatever the variants, for the cases still to run.
+    needed = {
+        o.key: o for c in todo_cases
+        if c.joint in ORACLE_MODEL and store.get(stored[c.id]) is None
+        for o in (oracle_case(c),)
+    }  # fmt: skip
+    oracles = cases.run(
+        sorted(needed.values(), key=lambda o: -o.inputs["cells"]), run_oracle,
+        cases.Store(out, "oracles").prepare(), backend=backend, workers=workers,
+        address=address,
+    )  # fmt: skip
     # Big meshes first, so that the pool does not end waiting on one long case.
     order = sorted(todo_cases, key=lambda c: (-c.cells, c.joint != "cj", c.id))
     bar = None
@@ -252,13 +287,18 @@ def run_cases(
     try:
         rows = cases.run(
             [stored[c.id] for c in order], _run_one, store,
-            payload=lambda c: (by_key[c.key], max_time), keep=lambda row: True,
+            payload=lambda c: (by_key[c.key], max_time, _oracle_of(by_key[c.key], oracles)),
+            keep=lambda row: True,
             on_done=done, on_error=error, backend=backend, workers=workers, address=address,
         )  # fmt: skip
     finally:
         if bar:
             bar.close()
     return [rows[stored[c.id].key] for c in todo_cases]
+
+
+def _oracle_of(case: Case, oracles: dict[str, Any]) -> dict[str, Any] | None:
+    return oracles.get(oracle_case(case).key) if case.joint in ORACLE_MODEL else None
 
 
 CSV_COLUMNS = (
