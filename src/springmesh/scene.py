@@ -166,9 +166,10 @@ class Scene:
                     if not (whole and (pins == np.round(pins)).all()):
                         raise ParameterError("pins", self.pins, "must be node indices")
                 mask = np.zeros(self.topology.n_nodes, bool)
-                idx = pins.astype(np.int64).ravel()
-                if idx.size and (idx.min() < 0 or idx.max() >= self.topology.n_nodes):
+                # in range before the cast: a whole float past int64 (1e300) would wrap
+                if pins.size and (pins.min() < 0 or pins.max() >= self.topology.n_nodes):
                     raise ParameterError("pins", "index out of range", "must be node indices")
+                idx = pins.astype(np.int64).ravel()
                 mask[idx] = True
                 pins = mask
             if pins.shape != (self.topology.n_nodes,):
