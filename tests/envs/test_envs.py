@@ -101,6 +101,29 @@ def test_the_scripted_corner_lift_succeeds_on_a_small_cloth():
         assert info["held"] and info["slip"] < 0.002 and info["grip_force"] > 0
 
 
+def test_a_hand_with_a_grip_force_squeezes_with_it_and_lifts():
+    # The hand closes as the gripper's force setting does (20 N here), not to a width.
+    env = small("springmesh/ClothCornerLift-v0", grip_force=20.0)
+    env.reset(seed=0)
+    policy = make_policy("scripted", env)
+    hand = env.tool
+    held = []
+    for _ in range(env.horizon):
+        _, _, term, trunc, info = env.step(policy(env))
+        if hand.closing and hand.settled:
+            held.append(hand.squeeze)
+        if term or trunc:
+            break
+    assert term and info["is_success"], info
+    assert held and all(abs(f - 20.0) <= 2.0 for f in held[-5:])
+    # where it held, the fingers stopped short of the closed grip
+    assert hand.gripper.opening > hand.grip
+    with pytest.raises(ParameterError, match="grip_force"):
+        make_env("springmesh/ClothCornerLift-v0", grip_force=-1.0)
+    with pytest.raises(ParameterError, match="force"):
+        make_env("springmesh/ClothCornerLift-v0", grip_force=500.0)  # past the 2F-85's 235 N
+
+
 def test_the_scripted_press_holds_its_force():
     env = small("springmesh/PadPress-v0")
     env.reset(seed=0)
@@ -239,7 +262,8 @@ _VALUES = st.one_of(
 )  # fmt: skip
 _SETTINGS = ["cells", "size", "material", "gripper", "engine", "friction", "horizon",
              "action_repeat", "obs_mode", "keypoints", "width", "height", "render_mode",
-             "randomize", "hand_speed", "yaw_speed", "squeeze", "lift", "target_force"]  # fmt: skip
+             "randomize", "hand_speed", "yaw_speed", "squeeze", "grip_force", "lift",
+             "target_force"]  # fmt: skip
 
 
 @settings(max_examples=150)

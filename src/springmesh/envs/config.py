@@ -55,6 +55,9 @@ class EnvConfig:
     hand_speed: float = 0.15  # hand translation at |action| = 1 [m/s]
     yaw_speed: float = 1.0  # hand yaw rate at |action| = 1 [rad/s]
     squeeze: float = 0.3  # closed grip = node diameter * (1 - squeeze)
+    # the hand's grip force [N], within the gripper's range: its fingers close all the way
+    # and the force stops them (squeeze is then unused); None: they close to the grip
+    grip_force: float | None = None
 
     def __post_init__(self) -> None:
         if self.cells is not None:
@@ -97,6 +100,8 @@ class EnvConfig:
             check_choice("render_mode", self.render_mode, RENDER_MODES)
         check_positive("hand_speed", self.hand_speed)
         check_positive("yaw_speed", self.yaw_speed)
+        if self.grip_force is not None:
+            check_positive("grip_force", self.grip_force)
         s = check_positive("squeeze", self.squeeze)
         if s >= 1:
             raise ParameterError("squeeze", s, "must be a fraction in (0, 1)")

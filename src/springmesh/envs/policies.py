@@ -67,7 +67,7 @@ class PickPlace:
         target, opening = self.steps[self.phase]
         if target is None:  # the fingers' move is the phase
             target = g.position
-            reached = not g.moving and (g.opening <= hand.grip + 1e-9) == (opening == CLOSE)
+            reached = hand.settled and hand.closing == (opening == CLOSE)
         else:
             reached = float(np.linalg.norm(target - g.position)) < 2e-3
         if reached:

@@ -129,7 +129,13 @@ class ClothTask(Task):
         ground = Ground(height=-self.radius, friction=material.friction)
         self.base_scene = Scene(self.topology, material, ground=ground)
         self.spec = preset(cfg.gripper)
+        if cfg.grip_force is not None:
+            self.spec.check_force(cfg.grip_force)  # refused before anything is built
+        # The closed grip: narrower than a node so that the pads squeeze it; with a grip force
+        # the fingers close all the way and the force stops them.
         self.grip = max(self.spec.stroke_min, 2 * self.radius * (1 - cfg.squeeze))
+        if cfg.grip_force is not None:
+            self.grip = self.spec.stroke_min
         if self.grip >= self.spec.stroke_max:
             raise ParameterError(
                 "squeeze", cfg.squeeze,
@@ -146,7 +152,7 @@ class ClothTask(Task):
     def hand(self, env: SpringmeshEnv, position: np.ndarray, yaw: float) -> Hand:
         cfg = self.cfg
         return Hand(env.sim, self.spec, position, yaw, self.grip, cfg.hand_speed,
-                    cfg.yaw_speed, self.bounds)  # fmt: skip
+                    cfg.yaw_speed, self.bounds, cfg.grip_force)  # fmt: skip
 
     def view_points(self) -> np.ndarray:
         p = self.topology.positions

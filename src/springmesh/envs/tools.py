@@ -44,7 +44,10 @@ class Hand:
     Action (5,) in [-1, 1]: velocity = a[:3] * hand_speed [m/s]; yaw rate = a[3] * yaw_speed
     [rad/s]; a[4] maps linearly to the commanded opening, -1 the closed grip (``grip`` [m],
     narrower than a node so that the pads squeeze it) and +1 the gripper's full stroke. The
-    fingers move toward the command at the gripper's top speed. The hand stays in ``bounds``.
+    fingers move toward the command at the gripper's top speed. With ``grip_force`` [N] they
+    close as a real gripper's force setting does: they stop where the pads squeeze with that
+    force and hold it (``Gripper``'s controller, one step an action, on the squeeze the last
+    step measured). The hand stays in ``bounds``.
     """
 
     ACTION_SIZE = 5
@@ -60,8 +63,11 @@ class Hand:
         hand_speed: float,
         yaw_speed: float,
         bounds: tuple[np.ndarray, np.ndarray],
+        grip_force: float | None = None,
     ) -> None:
         self.sim = kinematic(sim, "hand")
+        self.grip_force = None if grip_force is None else spec.check_force(grip_force)
+        self.squeeze = 0.0  # the force the pads pressed with over the last step [N]
         self.spec, self.grip = spec, grip
         self.hand_speed, self.yaw_speed = hand_speed, yaw_speed
         self.lo, self.hi = bounds
@@ -82,7 +88,22 @@ class Hand:
     def command(self, action: np.ndarray) -> None:
         self._rates = action[:3] * self.hand_speed, float(action[3]) * self.yaw_speed
         s = (float(action[4]) + 1) / 2
-        self.gripper.command(self.grip + s * (self.spec.stroke_max - self.grip))
+        opening = self.grip + s * (self.spec.stroke_max - self.grip)
+        self.gripper.command(opening, force=self.grip_force)
+
+    @property
+    def closing(self) -> bool:
+        """The fingers are commanded to the closed grip."""
+        return self.gripper.target <= self.grip + 1e-12
+
+    @property
+    def settled(self) -> bool:
+        """The fingers are where their command leaves them: at its opening, or, closing with
+        a grip force, squeezing within 10 % of it."""
+        g = self.gripper
+        if g.force is not None and g.target < g.opening:
+            return abs(self.squeeze - g.force) <= 0.1 * g.force
+        return not g.moving
 
     def path(self, dt: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
         """The pads' poses after each of the next ``steps`` physics steps of the commanded
@@ -95,8 +116,16 @@ class Hand:
         # Constant rates: the cumulative motion clipped is the motion clipped step by step.
         centre = np.clip(g.position + np.outer(i * dt, v), self.lo, self.hi)
         yaw = self.yaw + w * dt * i
-        gap = g.target - g.opening
-        opening = g.opening + math.copysign(1.0, gap) * np.minimum(abs(gap), g.speed * dt * i)
+        if g.force is not None and g.target < g.opening:  # closing to the grip force
+            forces, _ = self.sim.kinematic_contact_forces()
+            self.squeeze = g.squeeze(forces[self.pads])
+            start = g.opening
+            g.update(dt * steps, self.squeeze)  # the action's end, then the way there
+            end, g.opening = g.opening, start
+            opening = start + (end - start) * i / steps
+        else:
+            gap = g.target - g.opening
+            opening = g.opening + math.copysign(1.0, gap) * np.minimum(abs(gap), g.speed * dt * i)
         local, local_q = self.spec.table.pads(opening)  # (steps, 2, 3), (steps, 2, 4)
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         pads = centre[:, None] + np.stack(
