@@ -78,12 +78,14 @@ def _max_strain(ctx: dict[str, Any]) -> float:
 
 
 def _oracle(ctx: dict[str, Any]) -> dict[str, Any]:
-    """The static oracle of a Spring Joint scene (computed once per case, on demand)."""
+    """The static oracle of the scene, of its link model, under at most one box (computed
+    once per case, on demand)."""
     if "oracle" not in ctx:
         from springmesh import oracle
+        from springmesh.scene import Box
 
         scene = ctx["scene"]
-        ok = scene.material.joint == "spring" and len(scene.objects) <= 1
+        ok = len(scene.objects) <= 1 and all(isinstance(o, Box) for o in scene.objects)
         ctx["oracle"] = oracle.solve(scene) if ok else None
     return ctx["oracle"]
 
