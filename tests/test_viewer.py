@@ -192,12 +192,22 @@ def test_the_viewer_records_a_usd_run(app, tmp_path):
 def test_viewer_runs_the_grasp(app):
     app.start_grasp("abb-smart", 0.08)
     assert app.grasp is not None and len(app.sync.pads) == 3
+    # the model's own finger meshes are drawn (its pads and palm boxes hidden), and follow
+    # the fingers: at the opening, carried by the hand
+    visuals = app.grasp.spec.table.visuals
+    assert len(app.sync.fingers) == len(visuals) > 0
+    assert not any(h.visible for h in app.sync.pads) and all(h.visible for h in app.sync.fingers)
+    opened = app.sync.finger_poses()[0]
     assert app.sim.time == pytest.approx(0.3)  # the cloth settled before the script starts
     frames = []
     while not app.grasp.done:
         app.advance(50)
         if app.grasp.phase_name == "rotate" and len(frames) < 1:
             frames.append(app.frame(320, 240))  # the cloth held up by the pads
+    app.sync.update(app.sim.state())
+    closed = app.sync.finger_poses()[0]
+    assert np.abs(closed - opened).max() > 0.01  # the fingers closed and the hand rose
+    np.testing.assert_allclose([h.position for h in app.sync.fingers], closed, atol=1e-6)
     r = app.grasp_result
     assert r is not None and r["gripper"] == "abb-smart"
     assert r["lift_achieved"] >= 0.8 * r["lift_commanded"] and r["released"]

@@ -13,6 +13,7 @@ from springmesh.engines import Simulation, State, Tearing
 from springmesh.gripper import GraspRun
 from springmesh.io import surface_mesh
 from springmesh.measure import intact_triangles
+from springmesh.rotations import quat_multiply, rotation
 from springmesh.topology import Topology
 from springmesh.viewer.config import Show
 from springmesh.viewer.look import (
@@ -75,16 +76,29 @@ class SceneSync:
         for i in range(len(sim.objects)):
             self.add_object(i, show.objects)
         self.pads: list[viser.BoxHandle] = []
+        self.fingers: list[viser.MeshHandle] = []  # the model's own meshes, where it has them
         if grasp is not None:
             _, _, halves = grasp.gripper.boxes()
+            visuals = grasp.spec.table.visuals
             self.pads = [
                 scene.add_box(
                     f"/gripper/part_{i}",
                     color=tuple(rgb8(color)),
                     dimensions=tuple(2 * h),
-                    visible=show.objects,
+                    # with the real fingers drawn, the pads and the palm are theirs to show
+                    visible=show.objects and not visuals,
                 )  # fmt: skip
                 for i, (h, color) in enumerate(zip(halves, GRIPPER_COLORS, strict=True))
+            ]
+            self.fingers = [
+                scene.add_mesh_simple(
+                    f"/gripper/model/{i}_{v.name}",
+                    v.vertices,
+                    v.faces,
+                    color=tuple(int(255 * c) for c in v.rgba[:3]),
+                    visible=show.objects,
+                )  # fmt: skip
+                for i, v in enumerate(visuals)
             ]
         self.ground: viser.GridHandle | None = None
         if sim.scene.ground is not None:
@@ -134,13 +148,26 @@ class SceneSync:
             centres, quats, _, _ = boxes(self.sim, state, self.grasp)
             for h, c, q in zip((*self.objects, *self.pads), centres, quats, strict=True):
                 h.position, h.wxyz = c, q
+            if self.fingers:
+                for h, c, q in zip(self.fingers, *self.finger_poses(), strict=True):
+                    h.position, h.wxyz = c, q
+
+    def finger_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (V, 3) and quaternions (V, 4) of the model's visual meshes: the
+        table's poses at the fingers' opening, carried by the hand."""
+        g = self.grasp.gripper
+        p, q = g.spec.table.visual_poses(g.opening)
+        world_q = quat_multiply(np.tile(g.quaternion, (len(q), 1)), q)
+        return g.position + rotation(g.quaternion).apply(p), world_q
 
     def set_visibility(self, show: Show) -> None:
         self.mesh.visible = show.mesh
         self.nodes.visible = show.nodes
         self.links.visible = show.links
-        for h in (*self.objects, *self.pads):
+        for h in (*self.objects, *self.fingers):
             h.visible = show.objects
+        for h in self.pads:
+            h.visible = show.objects and not self.fingers
 
     def show_gizmo(self, position: np.ndarray) -> None:
         self.gizmo.position = tuple(position)
@@ -161,6 +188,7 @@ class SceneSync:
             client.camera.look_at = centre
 
     def remove(self) -> None:
-        handles = [self.mesh, self.nodes, self.links, *self.objects, *self.pads, self.gizmo]
+        handles = [self.mesh, self.nodes, self.links, *self.objects, *self.pads,
+                   *self.fingers, self.gizmo]  # fmt: skip
         for h in (*handles, *([self.ground] if self.ground is not None else [])):
             h.remove()
