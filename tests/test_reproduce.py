@@ -2,6 +2,7 @@
 bad options."""
 
 import csv
+import json
 import shutil
 
 import pytest
@@ -389,3 +390,17 @@ def test_a_scenes_oracle_is_solved_once_for_every_engine_variant(tmp_path, monke
     protocol.run_cases([Case("cj", 5, 1.0, 4.0, engine="msd", options=(("rtol", 1e-3),))],
                        tmp_path, workers=1, progress=False)  # fmt: skip
     assert len(solved) == 1  # a third variant later: the stored oracle
+
+
+def test_an_oracle_that_fails_leaves_its_cases_without_one(tmp_path, monkeypatch):
+    from springmesh import oracle
+    from springmesh.errors import SimulationError
+
+    def fails(*a, **k):
+        raise SimulationError("oracle: Newton did not converge in 500 iterations")
+
+    monkeypatch.setattr(oracle, "solve", fails)
+    (row,) = protocol.run_cases([Case("cj", 5, 1.0, 4.0)], tmp_path, workers=1, progress=False)
+    assert row["settled"] and row["oracle_d_mean"] is None and row["oracle_rel_err"] is None
+    (kept,) = [json.loads(p.read_text()) for p in (tmp_path / "oracles").glob("*.json")]
+    assert "did not converge" in kept["result"]["failed"]  # kept: it would fail again

@@ -138,9 +138,13 @@ def oracle_case(case: Case) -> cases.Case:
 def run_oracle(inputs: dict[str, Any]) -> dict[str, Any]:
     """The oracle of one scene of the protocol: D_mean, K_eq and the centre-line profile."""
     from springmesh import measure, oracle
+    from springmesh.errors import SimulationError
 
     scene = build_scene(Case(*(inputs[k] for k in CASE_KEY)))
-    o = oracle.solve(scene, spring_model=inputs["model"], load=inputs["load"])
+    try:
+        o = oracle.solve(scene, spring_model=inputs["model"], load=inputs["load"])
+    except SimulationError as e:  # kept: it would fail the same way again
+        return {"d_mean": None, "k_eq": None, "profile_w": [], "failed": str(e)}
     _, w = measure.centre_line_profile(scene.topology.positions, o.positions)
     return {"d_mean": o.d_mean, "k_eq": o.k_eq, "profile_w": w.tolist()}
 
@@ -194,7 +198,9 @@ def run_case(
         row.update(
             oracle_d_mean=o["d_mean"],
             oracle_k_eq=o["k_eq"],
-            oracle_rel_err=(result.d_mean / o["d_mean"] - 1.0) if ok and o["d_mean"] > 0 else None,
+            oracle_rel_err=(
+                result.d_mean / o["d_mean"] - 1.0 if ok and (o["d_mean"] or 0) > 0 else None
+            ),
             oracle_profile_w=o["profile_w"],
         )
     else:
