@@ -237,6 +237,11 @@ class LinkForces(Protocol):
         part its damping of the link's rate."""
 
 
+def unturned(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``LinkForces.node_rotations`` of ``n`` nodes that do not turn: identities, zeros."""
+    return np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, 3))
+
+
 CAPABILITIES: dict[str, type] = {
     "runtime-edits": RuntimeEdits,
     "kinematic-bodies": KinematicBodies,

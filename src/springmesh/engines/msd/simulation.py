@@ -34,6 +34,7 @@ from springmesh.engines.protocol import (
     check_point,
     check_quaternion,
     drop_position,
+    unturned,
 )
 from springmesh.errors import ParameterError, check_index
 from springmesh.scene import Box, RigidObject, Scene
@@ -351,9 +352,8 @@ class MsdSimulation:
 
     # -- LinkForces -----------------------------------------------------------------------
     def node_rotations(self) -> tuple[np.ndarray, np.ndarray]:
-        n = len(self._nodes.x)
         if not self._n_rot:
-            return np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, 3))
+            return unturned(len(self._nodes.x))
         return self._nodes.q.copy(), self._nodes.w.copy()
 
     def link_forces(self) -> tuple[np.ndarray, np.ndarray]:

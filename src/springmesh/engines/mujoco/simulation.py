@@ -36,6 +36,7 @@ from springmesh.engines.protocol import (
     check_point,
     check_quaternion,
     drop_position,
+    unturned,
 )
 from springmesh.errors import check_index
 from springmesh.links import laws
@@ -196,7 +197,7 @@ class MujocoSimulation:
             return
         for _ in range(int(n)):
             if mat.strain_dependent:
-                self._set_coefficients(links.link_strain(*self._law_args()))
+                self._set_coefficients(self._links.strain(*self._law_args()))
             start = self._kinematic_start()
             for k in range(sub):
                 self._drive_kinematics(start, (k + 1) / sub)
@@ -223,8 +224,8 @@ class MujocoSimulation:
         self.model.tendon_damping[self._ten_damper] = self._damping * acts
 
     def _law_args(self):
-        s = self.state()
-        return self.scene.topology, self.scene.material, s.node_positions, self._node_quats()
+        """What the link model's strain and tearing rule read: node positions, orientations."""
+        return self.state().node_positions, self._node_quats()
 
     def _node_quats(self) -> np.ndarray | None:
         """(N, 4) node orientations (w, x, y, z) from their hinge angles, or None."""
@@ -275,7 +276,7 @@ class MujocoSimulation:
                 qvel[v[:3]] = (want[:3] - qpos[q[:3]]) / h
 
     def _tear(self) -> None:
-        now = links.torn(*self._law_args()) & ~self._broken & self._is_built
+        now = self._links.torn(*self._law_args()) & ~self._broken & self._is_built
         if now.any():
             self._broken |= now
             self._set_coefficients()
@@ -293,10 +294,9 @@ class MujocoSimulation:
         return d
 
     def node_rotations(self) -> tuple[np.ndarray, np.ndarray]:
-        n = self.scene.topology.n_nodes
         q = self._node_quats()
         if q is None:
-            return np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, 3))
+            return unturned(self.scene.topology.n_nodes)
         return q, self._forward().cvel[self._node_body, :3].copy()  # world angular velocity
 
     def link_forces(self) -> tuple[np.ndarray, np.ndarray]:

@@ -136,7 +136,7 @@ class PhysxSimulation:
     def _add_links(self) -> list:
         scene = self.scene
         top, mat = scene.topology, scene.material
-        model = links.model(top, mat)  # every coefficient, resolved once
+        model = self._links = links.model(top, mat)  # every coefficient, resolved once
         k, c = model.k, model.c
         fixed = scene.fixed
         pos = top.positions
@@ -262,8 +262,7 @@ class PhysxSimulation:
     def _tear(self) -> None:
         """Disable, for good, the joints whose link passed the material's strain or force
         (PhysX's own break force is not in SAPIEN's API); checked after every step."""
-        top, mat = self.scene.topology, self.scene.material
-        now = links.torn(top, mat, self.state().node_positions) & ~self._broken
+        now = self._links.torn(self.state().node_positions) & ~self._broken
         now[self._unbuilt] = False
         for li in np.flatnonzero(now):  # the few that broke this step
             self.joints[self._joint_of[li]].disable()
@@ -274,13 +273,10 @@ class PhysxSimulation:
         return self._broken.copy()
 
     # -- LinkForces -----------------------------------------------------------------------
-    def _node_frames(self) -> tuple[np.ndarray, np.ndarray]:
+    def node_rotations(self) -> tuple[np.ndarray, np.ndarray]:
         raw = np.frombuffer(self.system.pack(), np.float32).reshape(-1, 13)
         s = raw[self._rows[: len(self.nodes)]].astype(np.float64)
-        return s[:, 0:4], s[:, 10:13]
-
-    def node_rotations(self) -> tuple[np.ndarray, np.ndarray]:
-        q, w = self._node_frames()
+        q, w = s[:, 0:4], s[:, 10:13]
         return q / np.linalg.norm(q, axis=1)[:, None], w
 
     def link_forces(self) -> tuple[np.ndarray, np.ndarray]:
@@ -324,9 +320,9 @@ class PhysxSimulation:
                 sep = x[a] - at
                 d = float(np.linalg.norm(sep))
                 n = sep / max(d, 1e-300)
-                past = d - hi if d >= hi else (d - lo if lo > 0 and d <= lo else 0.0)
+                past = max(d - hi, 0.0) - max(lo - d, 0.0)  # the range spring's excess
                 spring[li] = -k * past * n
-                acts = d >= hi or (lo > 0 and d <= lo)
+                acts = links.spring_acts_1(d, lo, hi)  # the law's rule, as PhysX's is
                 damper[li] = -c * float(n @ rate) * n if acts else 0.0
         return spring, damper
 
