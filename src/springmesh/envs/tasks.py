@@ -129,12 +129,13 @@ class ClothTask(Task):
         ground = Ground(height=-self.radius, friction=material.friction)
         self.base_scene = Scene(self.topology, material, ground=ground)
         self.spec = preset(cfg.gripper)
-        if cfg.grip_force is not None:
-            self.spec.check_force(cfg.grip_force)  # refused before anything is built
         # The closed grip: narrower than a node so that the pads squeeze it; with a grip force
-        # the fingers close all the way and the force stops them.
-        self.grip = max(self.spec.stroke_min, 2 * self.radius * (1 - cfg.squeeze))
-        if cfg.grip_force is not None:
+        # (refused here, before anything is built) the fingers close all the way and the
+        # force stops them.
+        if cfg.grip_force is None:
+            self.grip = max(self.spec.stroke_min, 2 * self.radius * (1 - cfg.squeeze))
+        else:
+            self.spec.check_force(cfg.grip_force)
             self.grip = self.spec.stroke_min
         if self.grip >= self.spec.stroke_max:
             raise ParameterError(

@@ -66,7 +66,7 @@ class Hand:
         grip_force: float | None = None,
     ) -> None:
         self.sim = kinematic(sim, "hand")
-        self.grip_force = None if grip_force is None else spec.check_force(grip_force)
+        self.grip_force = grip_force  # checked by each command (Gripper.command)
         self.squeeze = 0.0  # the force the pads pressed with over the last step [N]
         self.spec, self.grip = spec, grip
         self.hand_speed, self.yaw_speed = hand_speed, yaw_speed
