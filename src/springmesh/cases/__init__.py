@@ -16,6 +16,7 @@ one place that runs them.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -40,9 +41,9 @@ class Case:
     version: int  # of the kind's protocol: a record of another version is not reused
     name: str = ""
 
-    @property
+    @functools.cached_property
     def key(self) -> str:
-        """A hash of the kind, the version and the inputs."""
+        """A hash of the kind, the version and the inputs (made once: drivers ask often)."""
         text = _canonical({"kind": self.kind, "version": self.version, "inputs": self.inputs})
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
