@@ -46,7 +46,7 @@ def test_gradient_and_hessian_match_finite_differences(material):
 def check_derivatives(args) -> None:
     """Phi's gradient and H p (the blocks made at the first point) against finite
     differences, for the problem the solver was handed (``captured_step``)."""
-    u, u0, free, _, nodes, springs, joints, bodies, contacts, work, _, _ = args
+    u, u0, free, _, nodes, springs, joints, bodies, contacts, work, *_ = args
     assert len(contacts[0]) > 0
     rng = np.random.default_rng(1)
     v = u + rng.normal(0, 0.3, len(u))
@@ -82,16 +82,13 @@ def test_preconditioner_blocks_are_the_hessians_diagonal_blocks(material):
     mat = sm.Material(node_gravity=True, **material)
     sim = engines.build(Scene(top, mat, (Box(edge=1.2, mass=2.0),)), "msd")
     sim.step(60)  # the box lies on the mesh
-    u, u0, free, _, nodes, springs, joints, bodies, contacts, work, _, _ = captured_step(sim)
+    u, u0, free, _, nodes, springs, joints, bodies, contacts, work, *_ = captured_step(sim)
     grad = np.zeros(len(u))
     sv.evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
     n, n_rot = top.n_nodes, nodes[1]
-    node_inv, body_inv = np.zeros((6, n)), np.zeros((len(bodies[0]), 6, 6))
-    coupled = np.zeros((15, n_rot))
-    sv.preconditioner(
-        nodes[0], n_rot, bodies, contacts, work, free, np.zeros((6, n)), node_inv, body_inv,
-        coupled,
-    )  # fmt: skip
+    buf = sv.scratch(len(u), n, n_rot, len(bodies[0]), len(contacts[0]))
+    sv.preconditioner(nodes[0], n_rot, bodies, contacts, work, free, buf)
+    node_inv, body_inv, coupled = buf.node_inv, buf.body_inv, buf.coupled_inv
     pressed = np.abs(work[8]).sum(axis=1) > 0  # contacts that push (their blocks)
     touching = contacts[0][(contacts[0] >= 0) & pressed]
     assert len(touching) and n_rot == (n if mat.joint == "configurable" else 0)
@@ -173,14 +170,19 @@ def test_surface_opens_where_the_mesh_tears():
 def test_link_runs_cover_every_link_once_with_consecutive_ends(top):
     rng = np.random.default_rng(2)
     built = np.sort(rng.choice(top.n_links, size=top.n_links * 3 // 4, replace=False))
-    order, runs = link_runs(top.links, built)
-    assert sorted(order.tolist()) == built.tolist()  # a permutation of the links built
-    assert runs.dtype == np.uint64 and int(runs[:, 1].sum()) == len(built)
-    a, b = top.links[order, 0], top.links[order, 1]
+    slots, a, b, runs = link_runs(top.links, built)
+    real = slots >= 0
+    assert sorted(slots[real].tolist()) == built.tolist()  # a permutation of the links built
+    np.testing.assert_array_equal(a[real], top.links[slots[real], 0])
+    np.testing.assert_array_equal(b[real], top.links[slots[real], 1])
+    assert (a >= 0).all() and (b < top.n_nodes).all()  # empty links stay on the mesh
+    assert runs.dtype == np.uint64 and int(runs[:, 1].sum()) == len(slots)
     for l0, count, a0, b0 in runs.astype(np.int64):
         np.testing.assert_array_equal(a[l0 : l0 + count], a0 + np.arange(count))
         np.testing.assert_array_equal(b[l0 : l0 + count], b0 + np.arange(count))
     assert np.array_equal(np.cumsum(runs[:, 1])[:-1].astype(np.int64), runs[1:, 0].astype(np.int64))
+    unfilled = link_runs(top.links, built, fill=0)
+    assert (unfilled[0] >= 0).all() and len(runs) < len(unfilled[3])  # fewer, longer runs
 
 
 def test_orientation_kernels_agree_with_scipy():
@@ -202,6 +204,23 @@ def test_orientation_kernels_agree_with_scipy():
     sv.relative_rotations(q, la, lb, R, theta)
     rel = (rot[lb].inv() * rot[la]).as_rotvec()  # in the parent's frame
     np.testing.assert_allclose(theta.T, rot[lb].apply(rel), atol=1e-9)
+
+
+@pytest.mark.parametrize("spread", [0.0, 1e-9, 1e-3, 0.05, 0.3, 2.0])
+def test_relative_rotations_of_small_turns_agree_with_scipy(spread):
+    """A mesh's neighbours turn little: the series the kernel sums there, up to the angle
+    where it hands over to atan2 (spread 0.2: some links beyond it), to round-off."""
+    rng = np.random.default_rng(4)
+    parent = Rotation.random(50, random_state=5)
+    child = Rotation.from_rotvec(rng.normal(0, spread, (50, 3))) * parent
+    rot = Rotation.concatenate([child, parent])
+    q, R = rot.as_quat(scalar_first=True), np.empty((100, 3, 3))
+    sv.quat_matrices(q, R)
+    la, lb = np.arange(50, dtype=np.int64), np.arange(50, 100, dtype=np.int64)
+    theta = np.empty((3, 50))
+    sv.relative_rotations(q, la, lb, R, theta)
+    want = parent.apply((parent.inv() * child).as_rotvec())
+    np.testing.assert_allclose(theta.T, want, rtol=1e-12, atol=1e-15)  # a quaternion's round-off
 
 
 def test_spring_period_is_two_pi_root_m_over_k():

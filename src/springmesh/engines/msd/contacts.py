@@ -16,11 +16,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from springmesh.engines.msd.solver import (
     TRIANGLE,
     contact_motion,
+    kernel,
     njit,
     rotate_by,
     triangle_motion,
@@ -35,7 +34,7 @@ SURFACE_POINTS = 21  # per surface triangle and body: a box's 8 corners and 12 e
 # or a sphere's nearest point (the last)
 
 
-@njit
+@kernel
 def _point_vs_box(px, py, pz, R, X, half, b):
     """Closest approach of point p to box b: (normal out of the box, distance (< 0 inside),
     the box's surface point relative to its centre, world frame)."""
@@ -64,7 +63,7 @@ def _point_vs_box(px, py, pz, R, X, half, b):
     return nx, ny, nz, dist, ax, ay, az
 
 
-@njit
+@kernel
 def _point_vs_body(px, py, pz, shape, R, X, half, radius, b):
     """(normal, distance from the surface, surface point relative to the centre) of body b."""
     if shape[b] == BOX:
@@ -79,7 +78,7 @@ def _point_vs_body(px, py, pz, shape, R, X, half, radius, b):
     return nx, ny, nz, d - rr, rr * nx, rr * ny, rr * nz
 
 
-@njit
+@kernel
 def _corner(R, X, half, b, c):
     sx = half[b, 0] * (1.0 if c & 1 else -1.0)
     sy = half[b, 1] * (1.0 if c & 2 else -1.0)
@@ -87,16 +86,23 @@ def _corner(R, X, half, b, c):
     return turn(R, b, sx, sy, sz)
 
 
-@njit
+@njit(inline="always")
+def _mobile_mass(mass, free, b):
+    """A body's mass, 0 where it cannot be moved (kinematic)."""
+    return mass[b] if free[b] else 0.0
+
+
+@kernel
 def find_contacts(
     h, x, v, collider, node_free, node_r, node_mass, node_mu,
     shape, R, X, V, half, radius, bound, mass, free, mu,
     ground, ground_z, ground_mu, stiffness,
-    out_i, out_f, cap,
+    out_i, out_f, cap, reach,
 ):  # fmt: skip
     """Contacts at the start of a step, into out_i (C, 3: node, body A, body B; plus the key
     in column 3) and out_f (C, 14: arm A, arm B, normal, gap, kappa, mu). Returns how many
-    there are (they are written only up to ``cap``: call again with room if more)."""
+    there are (they are written only up to ``cap``: call again with room if more). ``reach``:
+    scratch, one per body."""
     n_nodes, n_bodies = x.shape[0], X.shape[0]
     count = 0
     inv_h2 = stiffness / (h * h)
@@ -116,12 +122,10 @@ def find_contacts(
         return count + 1
 
     # The bodies' speeds set how far ahead a contact is looked for.
-    reach = np.empty(n_bodies)
     for b in range(n_bodies):
         sp = math.sqrt(V[b, 0] ** 2 + V[b, 1] ** 2 + V[b, 2] ** 2)
         wr = math.sqrt(V[b, 3] ** 2 + V[b, 4] ** 2 + V[b, 5] ** 2) * bound[b]
         reach[b] = 2.0 * h * (sp + wr)
-    mass_b = np.where(free, mass, 0.0)  # 0: immovable (kinematic)
     # Nodes against bodies and the ground.
     for i in range(n_nodes):
         if not collider[i]:
@@ -143,7 +147,7 @@ def find_contacts(
                 # the node's side of the contact: its sphere's surface point facing b
                 count = emit(
                     count, i, -1, b, i, -node_r * c[0], -node_r * c[1], -node_r * c[2],
-                    c[4], c[5], c[6], c[0], c[1], c[2], gap, mi, mass_b[b],
+                    c[4], c[5], c[6], c[0], c[1], c[2], gap, mi, _mobile_mass(mass, free, b),
                     0.5 * (node_mu + mu[b]),
                 )  # fmt: skip
         if ground and mi > 0.0:
@@ -180,7 +184,7 @@ def find_contacts(
             lim = bound[a] + bound[b] + reach[a] + reach[b]
             if dx * dx + dy * dy + dz * dz > lim * lim:
                 continue
-            ma, mb = mass_b[a], mass_b[b]
+            ma, mb = _mobile_mass(mass, free, a), _mobile_mass(mass, free, b)
             m = 0.5 * (mu[a] + mu[b])
             if shape[a] == BOX:  # a's corners against b (both orders are visited)
                 if shape[b] == SPHERE:
@@ -206,7 +210,7 @@ def find_contacts(
     return count
 
 
-@njit
+@kernel
 def _box_point(R, X, half, b, k):
     """Point k of box b relative to its centre (world frame): corners 0-7, then the 12 edge
     midpoints (the edge along axis (k - 8) // 4, at the signs of its other two axes)."""
@@ -232,17 +236,17 @@ def _speed2(v, i):
     return v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2
 
 
-@njit
+@kernel
 def find_surface_contacts(
     h, x, v, tris, node_free, node_r, node_mass, node_mu,
     shape, R, X, V, half, radius, bound, mass, free, mu, stiffness,
-    out_i, out_f, out_t, out_w, count, cap,
+    out_i, out_f, out_t, out_w, count, cap, arms,
 ):  # fmt: skip
     """Box points and spheres against the surface triangles ``tris`` (T, 3), appended after
     ``count`` contacts (side A: the triangle's point under the body's point, at barycentric
     weights into out_w, nodes into out_t; side B: the body). The triangle is a shell of the
     node radius: a point meets it where its projection falls inside the triangle. Returns
-    the new count (written only up to ``cap``)."""
+    the new count (written only up to ``cap``). ``arms``: scratch (SURFACE_POINTS - 1, 3)."""
     n_nodes, n_bodies = x.shape[0], X.shape[0]
     inv_h2 = stiffness / (h * h)
     code0 = n_nodes + 9 * n_bodies
@@ -253,7 +257,6 @@ def find_surface_contacts(
         mb = mass[b] if free[b] else 0.0
         m = 0.5 * (node_mu + mu[b])
         n_points = 20 if shape[b] == BOX else 1
-        arms = np.empty((n_points, 3))
         for k in range(n_points if shape[b] == BOX else 0):
             arms[k, 0], arms[k, 1], arms[k, 2] = _box_point(R, X, half, b, k)
         for t in range(tris.shape[0]):
@@ -337,15 +340,25 @@ def find_surface_contacts(
     return count
 
 
-@njit
-def carry_contacts(keys, normal, prev_keys, prev_slip, prev_lambda, prev_body, turn, slip, lam):
-    """Slip and normal force of the contacts that existed in the last step (matched by key,
-    prev_keys sorted); new contacts start at 0. A friction anchor is a point of the body on
-    the contact's side B (``prev_body``; -1: the world): its slip turns with that body's last
-    rotation (``turn``, rotation vectors), then into the new tangent plane."""
+@kernel
+def carry_contacts(keys, normal, prev_keys, prev_order, prev_slip, prev_lambda, prev_body, turn,
+                   slip, lam):  # fmt: skip
+    """Slip and normal force of the contacts that existed in the last step (matched by key;
+    ``prev_order``: the last step's contacts in the order of their keys, key_order); new
+    contacts start at 0. A friction anchor is a point of the body on the contact's side B
+    (``prev_body``; -1: the world): its slip turns with that body's last rotation (``turn``,
+    rotation vectors), then into the new tangent plane."""
+    count = prev_order.shape[0]
     for c in range(keys.shape[0]):
-        j = np.searchsorted(prev_keys, keys[c])
-        if j < prev_keys.shape[0] and prev_keys[j] == keys[c]:
+        lo, hi = 0, count  # the first of the last step's keys >= this one
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if prev_keys[prev_order[mid]] < keys[c]:
+                lo = mid + 1
+            else:
+                hi = mid
+        j = prev_order[lo] if lo < count else 0
+        if lo < count and prev_keys[j] == keys[c]:
             sx, sy, sz = prev_slip[j, 0], prev_slip[j, 1], prev_slip[j, 2]
             b = prev_body[j]
             if b >= 0:
@@ -360,7 +373,50 @@ def carry_contacts(keys, normal, prev_keys, prev_slip, prev_lambda, prev_body, t
             lam[c] = 0.0
 
 
-@njit
+@kernel
+def key_order(keys, order, buf):
+    """order = the stable ascending order of keys (a bottom-up merge sort into scratch
+    ``buf`` of the same length; numba's argsort allocates). Contacts are found nearly in
+    key order: a pair of stretches already in order is copied, not merged."""
+    n = keys.shape[0]
+    for i in range(n):
+        order[i] = i
+    src, dst = order, buf
+    in_buf = False
+    width = 1
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid, hi = min(lo + width, n), min(lo + 2 * width, n)
+            if mid >= hi or keys[src[mid - 1]] <= keys[src[mid]]:
+                for t in range(lo, hi):
+                    dst[t] = src[t]
+                continue
+            i, j, k = lo, mid, lo
+            while i < mid and j < hi:
+                if keys[src[j]] < keys[src[i]]:
+                    dst[k] = src[j]
+                    j += 1
+                else:
+                    dst[k] = src[i]
+                    i += 1
+                k += 1
+            while i < mid:
+                dst[k] = src[i]
+                i += 1
+                k += 1
+            while j < hi:
+                dst[k] = src[j]
+                j += 1
+                k += 1
+        src, dst = dst, src
+        in_buf = not in_buf
+        width *= 2
+    if in_buf:
+        for i in range(n):
+            order[i] = buf[i]
+
+
+@kernel
 def finish_contacts(u, n, h, body_off, rot_off, contacts):
     """After the step: each contact's slip (capped where it slid: the anchor follows), its
     normal force, and the deepest penetration."""

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -132,20 +133,42 @@ def _object_body(o: RigidObject) -> tuple:
     )
 
 
-def link_runs(links: np.ndarray, built: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+# A run's loop has a fixed cost (about 20 loops to set up, a few ns each); a link with
+# nothing in it costs one pass of a vector loop. Gaps in a run of up to this many links are
+# filled with empty links (k = c = 0) rather than starting a new run (docs/msd.md, "How the
+# kernels are laid out": a 5x5-cell grid's 19 runs become 4).
+MAX_FILL = 8
+
+
+def link_runs(
+    links: np.ndarray, built: np.ndarray, fill: int = MAX_FILL
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The links ``built`` (indices into ``links``) in the solver's order, sorted by parent
-    minus child and then by child, and their runs: (R, 4) uint64 rows (first link, count,
-    first child, first parent) of links whose children and parents are both consecutive."""
+    minus child and then by child, gaps of up to ``fill`` missing children filled with empty
+    links, and their runs.
+
+    Returns (slots, a, b, runs): each slot's link (-1: an empty link), its child and parent,
+    and (R, 4) uint64 rows (first slot, count, first child, first parent) of slots whose
+    children and parents are both consecutive. An empty link joins nodes between two of the
+    same run's, so it never reaches past the mesh."""
     a, b = links[built, 0].astype(np.int64), links[built, 1].astype(np.int64)
     order = np.lexsort((a, b - a))
     built, a, b = built[order], a[order], b[order]
     if not len(built):
-        return built, np.zeros((0, 4), np.uint64)
+        return built, a, b, np.zeros((0, 4), np.uint64)
+    gap = np.diff(a) - 1  # children missing between neighbours of one direction
+    filled = np.zeros(len(a), np.int64)
+    filled[:-1] = np.where((np.diff(b - a) == 0) & (gap >= 1) & (gap <= fill), gap, 0)
+    size = 1 + filled
+    src = np.repeat(np.arange(len(a)), size)  # the link each slot follows
+    k = np.arange(len(src)) - np.repeat(np.cumsum(size) - size, size)  # 0: the link itself
+    slots = np.where(k == 0, built[src], -1)
+    a, b = a[src] + k, b[src] + k
     step = (np.diff(a) != 1) | (np.diff(b) != 1)
     starts = np.concatenate([[0], np.flatnonzero(step) + 1])
-    counts = np.diff(np.concatenate([starts, [len(built)]]))
+    counts = np.diff(np.concatenate([starts, [len(slots)]]))
     runs = np.stack([starts, counts, a[starts], b[starts]], axis=1).astype(np.uint64)
-    return built, runs
+    return slots, a, b, runs
 
 
 class MsdSimulation:
@@ -191,28 +214,33 @@ class MsdSimulation:
         # Links. Those between two fixed nodes can never act: left out.
         fixed = scene.fixed
         keep = np.flatnonzero(~(fixed[top.links[:, 0]] & fixed[top.links[:, 1]]))
-        keep, runs = link_runs(top.links, keep)  # the solver's order: runs of links
-        la = np.ascontiguousarray(top.links[keep, 0], dtype=np.int64)
-        lb = np.ascontiguousarray(top.links[keep, 1], dtype=np.int64)
+        keep, la, lb, runs = link_runs(top.links, keep)  # the solver's order: runs of links
         model = links.model(top, mat)  # every coefficient, resolved once
-        k, c = (np.ascontiguousarray(v[keep]) for v in (model.k, model.c))
+        real = keep >= 0
+
+        def pick(v: np.ndarray) -> np.ndarray:
+            """Per slot: the link's value, 0 for an empty link (no force, no stiffness)."""
+            out = np.zeros((len(keep), *v.shape[1:]))
+            out[real] = v[keep[real]]
+            return out
+
+        k, c = pick(model.k), pick(model.c)
         m = len(la)
         none_i, none3 = np.zeros(0, np.int64), np.zeros((3, 0))
         no_runs = np.zeros((0, 4), np.uint64)
         z = np.zeros(0)
         if isinstance(model, links.ConfigurableJoint):
-            d0 = np.ascontiguousarray(-model.d0[keep].T)  # a from b at the start
-            kl, cl = (np.ascontiguousarray(v[keep]) for v in (model.kl, model.cl))
+            d0 = np.ascontiguousarray(-pick(model.d0).T)  # a from b at the start
+            kl, cl = pick(model.kl), pick(model.cl)
             joints = kernel.Joints(
-                la, lb, d0, k.copy(), c.copy(), np.full(m, model.ks), np.full(m, model.cs),
+                la, lb, d0, k.copy(), c.copy(), real * float(model.ks), real * float(model.cs),
                 np.full(m, model.limit), kl, cl, np.zeros((3, m)), runs,
             )  # fmt: skip
             springs = kernel.Springs(none_i, none_i, np.zeros((3, 0)), z, z, z, z, no_runs)
             law = kernel.CONFIGURABLE
         else:
             law = kernel.AXIAL if model.name == "axial" else kernel.UNITY
-            offset, lo, hi = (np.ascontiguousarray(v[keep]) for v in (model.offset, model.lo,
-                                                                       model.hi))  # fmt: skip
+            offset, lo, hi = pick(model.offset), pick(model.lo), pick(model.hi)
             springs = kernel.Springs(
                 la, lb, np.ascontiguousarray(offset.T), lo, hi, k.copy(), c.copy(), runs
             )
@@ -225,7 +253,7 @@ class MsdSimulation:
             node_drag=h * mat.linear_drag * node_mass, node_inertia=inertia,
             node_angular_drag=h * mat.angular_drag * inertia, radius=self._radius,
             node_mu=float(mat.friction), collider=collider, springs=springs, joints=joints,
-            law=law, rest=np.ascontiguousarray(top.rest_length[keep], dtype=float),
+            law=law, rest=pick(top.rest_length),
             k0=k.copy(), c0=c.copy(), alpha=float(mat.strain_stiffening),
             beta=float(mat.strain_damping),
             break_strain=inf if mat.break_strain is None else float(mat.break_strain),
@@ -264,6 +292,7 @@ class MsdSimulation:
             np.zeros(max(n, ns, nj)),  # an energy per node or link, summed in a fixed order
         )  # fmt: skip
         self._args: tuple | None = None  # the kernel's arguments (see _kernel_args)
+        self._entry = None
 
     # -- building ----------------------------------------------------------------------------
     def _add_body(self, o: RigidObject, position: np.ndarray) -> int:
@@ -276,11 +305,17 @@ class MsdSimulation:
         return b
 
     def _kernel_args(self) -> tuple:
-        """What step.advance takes, kept until an edit changes an array's size."""
+        """What step.advance takes, kept until an edit changes an array's size (the step's
+        work arrays, step.Buffers, are made anew then: their sizes are the nodes', the
+        bodies' and the contacts' capacity)."""
         if self._args is None:
+            self._entry: Callable[..., int] | None = None  # compiled for these arguments
+            buf = kernel.buffers(
+                len(self._nodes.x), self._n_rot, len(self._bodies), len(self._memory.keys)
+            )
             self._args = (
                 self._model, self._nodes, self._bodies.arrays(), self._layout(), self._memory,
-                self._counters, self._work, self._stats, self._totals,
+                self._counters, self._work, self._stats, self._totals, buf,
             )  # fmt: skip
         return self._args
 
@@ -313,7 +348,12 @@ class MsdSimulation:
         while left > 0:
             done = n - left
             rest = kernel.Schedule(plan.on[done:], plan.position[done:], plan.quaternion[done:])
-            left -= kernel.advance(left, rest, *self._kernel_args())
+            args = self._kernel_args()
+            if self._entry is None:  # the dispatcher compiles or loads it, then its entry
+                left -= kernel.advance(left, rest, *args)
+                self._entry = kernel.entry(args) or kernel.advance
+            else:
+                left -= self._entry(left, rest, *args)
             if c[kernel.NEEDED]:
                 self._grow_memory(int(c[kernel.NEEDED]))
             if c[kernel.TORE]:
@@ -341,10 +381,14 @@ class MsdSimulation:
     def _step_problem(self) -> tuple:
         """The arguments solver.solve_step gets in the next step (the problem as the kernels
         see it), without making the step: for tests of the solver's derivatives."""
-        needed = kernel.contacts_needed(*self._kernel_args()[:5])
+        args = self._kernel_args()
+        needed = kernel.contacts_needed(*args[:5], args[9])
         if needed > len(self._memory.keys):
             self._grow_memory(needed)
-        return kernel.problem(*self._kernel_args()[:8])
+            args = self._kernel_args()
+        model, nodes, bodies, layout, mem, counters, work, stats, _, buf = args
+        count = kernel.prepare(model, nodes, bodies, layout, mem, counters, buf)
+        return kernel.arguments(model, layout, mem, work, stats, buf, count)
 
     def broken_links(self) -> np.ndarray:
         """(M,) bool in topology link order: the links broken so far."""
@@ -365,16 +409,23 @@ class MsdSimulation:
         model, nodes = self._model, self._nodes
         x, v = nodes.x, nodes.v
         spring, damper = (np.full((self.scene.topology.n_links, 3), np.nan) for _ in range(2))
-        idx = model.link_index
+        real = model.link_index >= 0  # the slots that hold a link
+        idx = model.link_index[real]
         s = model.springs
         if len(s.a):
-            w = x[s.b] - x[s.a] - s.offset.T
-            acts = links.spring_acts_1(np.linalg.norm(w, axis=1), s.lo, s.hi)
+            sa, sb = s.a[real], s.b[real]
+            w = x[sb] - x[sa] - s.offset.T[real]
+            lo, hi = s.lo[real], s.hi[real]
+            acts = links.spring_acts_1(np.linalg.norm(w, axis=1), lo, hi)
             # on the child a: -dE/dx_a = +dE/dw
-            spring[idx] = links.range_spring(w, s.lo, s.hi, s.k, hessian=False).grad
-            damper[idx] = links.axial_damper(w, v[s.b] - v[s.a], s.c, acts)[0]
+            spring[idx] = links.range_spring(w, lo, hi, s.k[real], hessian=False).grad
+            damper[idx] = links.axial_damper(w, v[sb] - v[sa], s.c[real], acts)[0]
         j = model.joints
         if len(j.a):
+            j = j._replace(
+                a=j.a[real], b=j.b[real], d0=j.d0[:, real], k=j.k[real], c=j.c[real],
+                limit=j.limit[real], kl=j.kl[real], cl=j.cl[real],
+            )  # fmt: skip
             q, w_rot = self.node_rotations()
             r_b = Rotation.from_quat(q[j.b], scalar_first=True).as_matrix()
             rho = np.einsum("mij,jm->mi", r_b, j.d0)  # the anchor offset, turned with b

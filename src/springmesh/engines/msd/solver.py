@@ -35,6 +35,7 @@ sticks (no creep); above it, it slides with the kinetic force and its anchor fol
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit as _njit
@@ -80,9 +81,55 @@ class _NoAliasCompiler(_compiler.CompilerBase):
         return [_compiler.DefaultPassBuilder.define_nopython_pipeline(self.state)]
 
 
-def njit(*args, **kwargs):
-    """numba's njit with the engine's flags (and ``noalias`` arrays: _NoAliasCompiler)."""
+def njit(*args, refcounts: bool = True, **kwargs):
+    """numba's njit with the engine's flags (and ``noalias`` arrays: _NoAliasCompiler).
+
+    ``refcounts=False`` compiles a kernel without numba's reference counting, for kernels
+    that allocate nothing (numba refuses to compile one that does, so the flag cannot hide
+    a leak): every call otherwise counts a reference up and down for each array it is handed
+    and each view it makes, and the kernels take some fifty. Measured, the Hessian product
+    alone: 1.09 -> 0.37 us a call on a 1x1-cell scene, 2.02 -> 0.82 on 5x5, 41 -> 31 on the
+    paper's 50x50 (docs/msd.md, "Fixed cost")."""
+    if not refcounts:
+        kwargs["_nrt"] = False
     return _njit(*args, **{**FLAGS, "pipeline_class": _NoAliasCompiler, **kwargs})
+
+
+def kernel(fn=None, **kwargs):
+    """A kernel that allocates nothing: ``njit(refcounts=False)``."""
+    if fn is None:
+        return lambda f: njit(refcounts=False, **kwargs)(f)
+    return njit(refcounts=False, **kwargs)(fn)
+
+
+# The solve's work arrays, allocated when the simulation's sizes change rather than in every
+# step (so that the kernels allocate nothing and run without reference counts: ``kernel``).
+Scratch = namedtuple(
+    "Scratch",
+    [
+        # (unknowns,): the gradient at the iterate and at the trial point, CG's vectors, the
+        # trial point
+        "grad", "grad_t", "d", "r", "z", "q", "hp", "ut",
+        # the trial point's contact blocks and forces (capacity, 6), (capacity, 3)
+        "contact_s", "contact_f",
+        # the preconditioner: the nodes' diagonal blocks with the contacts' (6, n), their
+        # inverses (6, n), a rotating node's coupled inverse (15, n_rot), its rotation block
+        # (n_rot, 6) and coupling (n_rot, 3, 3), the bodies' blocks and inverses (K, 6, 6),
+        # and a 3x3 and a 6-vector for one node's Schur complement
+        "diag", "node_inv", "coupled_inv", "rot_blocks", "cross", "blocks", "body_inv", "w",
+        "sym",
+    ],
+)  # fmt: skip
+
+
+def scratch(n_unknowns: int, n_nodes: int, n_rot: int, n_bodies: int, cap: int) -> Scratch:
+    """Work arrays for a solve of these sizes (``cap``: the contacts' capacity)."""
+    z = np.zeros
+    return Scratch(
+        *(z(n_unknowns) for _ in range(8)), z((cap, 6)), z((cap, 3)), z((6, n_nodes)),
+        z((6, n_nodes)), z((15, n_rot)), z((n_rot, 6)), z((n_rot, 3, 3)), z((n_bodies, 6, 6)),
+        z((n_bodies, 6, 6)), z((3, 3)), z(6),
+    )  # fmt: skip
 
 
 # -- 3x3 symmetric blocks, stored as (xx, xy, xz, yy, yz, zz) ---------------------------------
@@ -151,18 +198,19 @@ def _sym3_inverse(a, b, c, d, e, f):
     )  # fmt: skip
 
 
-@njit
-def _coupled_inverse(diag, diag_r, cross, free, a_inv, coupled):
+@kernel
+def _coupled_inverse(diag, diag_r, cross, free, a_inv, coupled, w, sym):
     """A rotating node's 6x6 block [[A, X], [X^T, C]] (translation A = diag[:, i], rotation
     C = diag_r[i], coupling X = cross[i]), by its Schur complement S = C - X^T A^-1 X: into
     a_inv (6, n) A^-1, and coupled (15, n) W = A^-1 X (9, row-major) and S^-1 (6). A fixed
     node's are zero."""
     n = diag.shape[1]
-    w, sym = np.empty((3, 3)), np.empty(6)
     for i in range(n):
         if not (free[i] and free[3 * n + i]):
-            a_inv[:, i] = 0.0
-            coupled[:, i] = 0.0
+            for e in range(6):
+                a_inv[e, i] = 0.0
+            for e in range(15):
+                coupled[e, i] = 0.0
             continue
         ai = _sym3_inverse(diag[0, i], diag[1, i], diag[2, i], diag[3, i], diag[4, i], diag[5, i])
         for e in range(6):
@@ -556,7 +604,7 @@ def _joint_force(dr, lm, qx, qy, qz, c, cl, h):
     return energy, dr[1] + lm[1] + cx * qx, dr[2] + lm[2] + cy * qy, dr[3] + lm[3] + cz * qz
 
 
-@njit
+@kernel
 def joint_blocks(u, x0, R, n_rot, joints, work, h):
     """The joints' Hessian blocks at u (a step's first pass): rho = R_b d0, the world block
     joint_h = R_b diag(s) R_b^T with s = h^2 (k + k_l active) + h (c + c_l active) per parent
@@ -618,12 +666,12 @@ def joint_blocks(u, x0, R, n_rot, joints, work, h):
 
 
 # -- the incremental potential ------------------------------------------------------------
-@njit
+@kernel
 def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first):
     """Phi(u), its gradient into ``grad``; the contacts' blocks and forces into ``work``.
 
     ``first``: also the step's link blocks and the nodes' diagonal blocks (into ``work``),
-    at this u. Tuples (see step._problem):
+    at this u. Tuples (see step._arguments):
       nodes    = (h, n_rot, m, drag, inertia, angular_drag, x0 (3, n), force (3, n),
                   R (3, 3, n_rot): the node rotations, component-major)
       springs  = step.Springs (a, b, offset (3, m), lo, hi, k, c, runs)
@@ -777,7 +825,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     return energy
 
 
-@njit
+@kernel
 def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work):
     """out = H p, for the blocks that ``evaluate`` left in ``work`` (a fixed unknown's entry
     is whatever it is: the preconditioner's zero there keeps it out of every solve)."""
@@ -874,7 +922,7 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work):
         )  # fmt: skip
 
 
-@njit
+@kernel
 def _sym_inverse_columns(S, out):
     """Inverse of each symmetric 3x3 block, stored as the columns of S (6, n), into ``out``."""
     for i in range(S.shape[1]):
@@ -888,19 +936,54 @@ def _sym_inverse_columns(S, out):
         out[5, i] = (a * d - b * b) * inv
 
 
-@njit
-def preconditioner(
-    h, n_rot, bodies, contacts, work, free, scratch, node_inv, body_inv, coupled_inv
-):
-    """Inverses of the Hessian's diagonal blocks: 3x3 per node (node_inv), or where nodes
-    rotate 6x6 per node, its translation and rotation together (node_inv and coupled_inv,
-    see _coupled_inverse); 6x6 per body. Zero for the fixed unknowns: no solve moves them."""
+@kernel
+def _invert_block(blocks, b, out):
+    """out[b] = blocks[b]^-1 for a 6x6 block (Gauss-Jordan with partial pivoting; blocks[b]
+    is overwritten)."""
+    a = blocks
+    for i in range(6):
+        for j in range(6):
+            out[b, i, j] = 1.0 if i == j else 0.0
+    for c in range(6):
+        p = c
+        for r in range(c + 1, 6):
+            if abs(a[b, r, c]) > abs(a[b, p, c]):
+                p = r
+        if p != c:
+            for j in range(6):
+                a[b, c, j], a[b, p, j] = a[b, p, j], a[b, c, j]
+                out[b, c, j], out[b, p, j] = out[b, p, j], out[b, c, j]
+        inv = 1.0 / a[b, c, c]
+        for j in range(6):
+            a[b, c, j] *= inv
+            out[b, c, j] *= inv
+        for r in range(6):
+            f = a[b, r, c]
+            if r != c and f != 0.0:
+                for j in range(6):
+                    a[b, r, j] -= f * a[b, c, j]
+                    out[b, r, j] -= f * out[b, c, j]
+
+
+@kernel
+def preconditioner(h, n_rot, bodies, contacts, work, free, buf):
+    """Inverses of the Hessian's diagonal blocks, into ``buf`` (a Scratch): 3x3 per node
+    (node_inv), or where nodes rotate 6x6 per node, its translation and rotation together
+    (node_inv and coupled_inv, see _coupled_inverse); 6x6 per body (body_inv). Zero for the
+    fixed unknowns: no solve moves them."""
     diag, diag_r, contact_s = work[6], work[7], work[8]
     n = diag.shape[1]
-    scratch[:] = diag
+    scratch, node_inv, body_inv, coupled_inv = buf.diag, buf.node_inv, buf.body_inv, buf.coupled_inv
+    for e in range(6):
+        for i in range(n):
+            scratch[e, i] = diag[e, i]
     body_off = 3 * n + 3 * n_rot
     hh = h * h
-    blocks = bodies[0].copy()
+    blocks, body_mass = buf.blocks, bodies[0]
+    for b in range(body_mass.shape[0]):
+        for i in range(6):
+            for j in range(6):
+                blocks[b, i, j] = body_mass[b, i, j]
     c_node, c_body_a, c_arm_a, c_body_b = contacts[0], contacts[1], contacts[2], contacts[3]
     c_arm_b, tri, bary = contacts[4], contacts[11], contacts[12]
     for ci in range(c_node.shape[0]):
@@ -927,8 +1010,13 @@ def preconditioner(
         # A rotating node's translation and rotation, one 6x6 block: its joints' anchors and
         # its contacts (on the sphere's surface) couple the two strongly (a link's anchor
         # sits a spacing away), and two 3x3 blocks left CG 2x the iterations (measured).
-        rot_blocks = diag_r.copy()
-        cross = work[11].copy()
+        rot_blocks, cross, diag_x = buf.rot_blocks, buf.cross, work[11]
+        for i in range(n_rot):
+            for e in range(6):
+                rot_blocks[i, e] = diag_r[i, e]
+            for p in range(3):
+                for q in range(3):
+                    cross[i, p, q] = diag_x[i, p, q]
         for ci in range(c_node.shape[0]):
             i = c_node[ci]
             if i >= 0:
@@ -936,16 +1024,18 @@ def preconditioner(
                 s = _row_sym(contact_s, ci)
                 _add_cross_sym(rot_blocks, i, s, a[ci, 0], a[ci, 1], a[ci, 2], hh)
                 _add_cross(cross, i, s, a[ci, 0], a[ci, 1], a[ci, 2], hh)
-        _coupled_inverse(scratch, rot_blocks, cross, free, node_inv, coupled_inv)
+        _coupled_inverse(scratch, rot_blocks, cross, free, node_inv, coupled_inv, buf.w, buf.sym)
     for b in range(blocks.shape[0]):
         if free[body_off + 6 * b]:
-            body_inv[b] = np.linalg.inv(blocks[b])
+            _invert_block(blocks, b, body_inv)
         else:
-            body_inv[b] = 0.0
+            for i in range(6):
+                for j in range(6):
+                    body_inv[b, i, j] = 0.0
     return body_off
 
 
-@njit
+@kernel
 def precondition(r, z, n, n_rot, node_inv, body_inv, coupled_inv):
     """z = P^-1 r (fixed entries 0, as P^-1 is there); returns max |z| [m/s]."""
     out = 0.0
@@ -988,7 +1078,7 @@ def precondition(r, z, n, n_rot, node_inv, body_inv, coupled_inv):
     return out
 
 
-@njit
+@kernel
 def cg_update(alpha, q, hp, d, r, z, n, n_rot, node_inv, body_inv, coupled_inv):
     """One CG iteration's vector work in one pass: d += alpha q, r -= alpha H q, z = P^-1 r.
     Returns (max |z| [m/s], r . z)."""
@@ -999,7 +1089,7 @@ def cg_update(alpha, q, hp, d, r, z, n, n_rot, node_inv, body_inv, coupled_inv):
     return out, dot(r, z)
 
 
-@njit
+@kernel
 def change(u, u0, free):
     """max |u_j - u0_j| over the free unknowns: how much the step changes the velocities."""
     out = 0.0
@@ -1009,7 +1099,7 @@ def change(u, u0, free):
     return out
 
 
-@njit
+@kernel
 def lane_sum(a, n):
     """a[0] + ... + a[n-1] in eight lanes, summed in a fixed order: the order is the
     source's, not the compiler's (FLAGS has no ``reassoc``), and the independent lanes still
@@ -1031,7 +1121,7 @@ def lane_sum(a, n):
     return s
 
 
-@njit
+@kernel
 def dot(a, b):
     """a . b in eight lanes summed in a fixed order (as lane_sum)."""
     n = a.shape[0]
@@ -1052,37 +1142,27 @@ def dot(a, b):
     return s
 
 
-@njit
+@kernel
 def solve_step(
-    u, u0, free, inv_mass, nodes, springs, joints, bodies, contacts, work, settings, stats
+    u, u0, free, inv_mass, nodes, springs, joints, bodies, contacts, work, settings, stats, buf
 ):
     """Minimise Phi from the guess ``u`` (fixed entries already set); ``u`` holds the answer.
 
     settings = (tol [m/s], rtol, max_newton, max_cg, the last step's Newton iterations);
-    stats[:] = Newton iterations, CG iterations, converged (1/0), final residual [m/s].
+    stats[:] = Newton iterations, CG iterations, converged (1/0), final residual [m/s];
+    buf: the work arrays (a Scratch of these sizes).
     """
     tol, rtol, max_newton, max_cg, last_newton = settings
     h, n_rot = nodes[0], nodes[1]
     n_nodes = nodes[6].shape[1]
     n = u.shape[0]
     n_contacts = contacts[0].shape[0]
-    n_bodies = bodies[0].shape[0]
-    grad, grad_t = np.zeros(n), np.zeros(n)
+    grad, grad_t = buf.grad, buf.grad_t
     contact_s, contact_f = work[8], work[9]
-    cs_t, cf_t = np.zeros((n_contacts, 6)), np.zeros((n_contacts, 3))
+    cs_t, cf_t = buf.contact_s[:n_contacts], buf.contact_f[:n_contacts]
     work_t = work[:8] + (cs_t, cf_t) + work[10:]
-    scratch = np.zeros((6, n_nodes))
-    node_inv, coupled_inv = np.zeros((6, n_nodes)), np.zeros((15, n_rot))
-    body_inv = np.zeros((n_bodies, 6, 6))
-    d, r, z, q, hp, ut = (
-        np.zeros(n),
-        np.zeros(n),
-        np.zeros(n),
-        np.zeros(n),
-        np.zeros(n),
-        np.zeros(n),
-    )
-    inverses = (node_inv, body_inv, coupled_inv)
+    d, r, z, q, hp, ut = buf.d, buf.r, buf.z, buf.q, buf.hp, buf.ut
+    inverses = (buf.node_inv, buf.body_inv, buf.coupled_inv)
 
     energy = evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
     newton = cg_total = 0
@@ -1096,7 +1176,7 @@ def solve_step(
     while True:
         # The residual as a velocity error: the block-Jacobi correction z = P^-1 (-grad) [m/s]
         # (grad / m would overstate it by the contact stiffness at a touching node).
-        preconditioner(h, n_rot, bodies, contacts, work, free, scratch, *inverses)
+        preconditioner(h, n_rot, bodies, contacts, work, free, buf)
         for j in range(n):
             d[j] = 0.0
             r[j] = -grad[j] if free[j] else 0.0
@@ -1108,7 +1188,7 @@ def solve_step(
             # Slow: a link crossed a kink of its law (a range's end, a limit) since its block
             # was made. Newton's own blocks at this iterate restore the fast convergence.
             energy = evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
-            preconditioner(h, n_rot, bodies, contacts, work, free, scratch, *inverses)
+            preconditioner(h, n_rot, bodies, contacts, work, free, buf)
             for j in range(n):
                 r[j] = -grad[j] if free[j] else 0.0
             res = precondition(r, z, n_nodes, n_rot, *inverses)
@@ -1119,7 +1199,8 @@ def solve_step(
         # PCG on H d = -grad, to eta times the residual, or 0.6 of the limit: closer to the
         # limit than that and steps would need a Newton iteration more (0.8: 1.49 against
         # 1.47 a step on the paper's SJ bed); 0.3 cost 6 % more CG iterations (SJ and CJ).
-        q[:] = z
+        for j in range(n):
+            q[j] = z[j]
         rz = dot(r, z)
         target = max(eta * res, 0.6 * limit)
         for _ in range(max_cg):
@@ -1160,11 +1241,15 @@ def solve_step(
             step *= 0.5
         if not accepted:
             break
-        u[:] = ut
+        for j in range(n):
+            u[j] = ut[j]
         energy = e_t
         grad, grad_t = grad_t, grad
-        contact_s[:] = cs_t
-        contact_f[:] = cf_t
+        for c in range(n_contacts):
+            for e in range(6):
+                contact_s[c, e] = cs_t[c, e]
+            for e in range(3):
+                contact_f[c, e] = cf_t[c, e]
     stats[0] = newton
     stats[1] = cg_total
     stats[2] = 1.0 if res <= limit else 0.0
@@ -1172,7 +1257,7 @@ def solve_step(
 
 
 # -- orientations -----------------------------------------------------------------------------
-@njit
+@kernel
 def quat_matrices(q, out):
     """Rotation matrices of unit quaternions (w, x, y, z), in the kernels' hot loop (scipy's
     Rotation does the same outside it; tests hold the two together)."""
@@ -1207,7 +1292,7 @@ def rotate_by(ax, ay, az, vx, vy, vz):
     )
 
 
-@njit
+@kernel
 def rotate_vectors(a, v, out):
     """out[i] = v[i] turned by the rotation vector a[i] (for tests and callers outside)."""
     for i in range(v.shape[0]):
@@ -1216,7 +1301,7 @@ def rotate_vectors(a, v, out):
         )
 
 
-@njit
+@kernel
 def integrate_rotations(q, w, h):
     """q <- exp(h w) q for each unit quaternion (w, x, y, z) and world angular velocity."""
     for i in range(q.shape[0]):
@@ -1236,21 +1321,135 @@ def integrate_rotations(q, w, h):
 
 
 @njit(inline="always")
-def turn_between(pw, px, py, pz, rw, rx, ry, rz):
-    """The rotation vector of the unit quaternion p r (w, x, y, z each), the angle in
-    [0, pi]."""
+def _product(pw, px, py, pz, rw, rx, ry, rz):
+    """The unit quaternion p r, its w made >= 0 (the same turn, the short way)."""
     tw = pw * rw - px * rx - py * ry - pz * rz
     tx = pw * rx + px * rw + py * rz - pz * ry
     ty = pw * ry - px * rz + py * rw + pz * rx
     tz = pw * rz + px * ry - py * rx + pz * rw
     if tw < 0.0:
-        tw, tx, ty, tz = -tw, -tx, -ty, -tz
-    s = math.sqrt(tx * tx + ty * ty + tz * tz)
-    f = 2.0 * math.atan2(s, tw) / s if s > 1e-12 else 2.0
+        return -tw, -tx, -ty, -tz
+    return tw, tx, ty, tz
+
+
+@njit(inline="always")
+def _product(pw, px, py, pz, rw, rx, ry, rz):
+    """The unit quaternion p r, its w made >= 0 (the same turn, the short way)."""
+    tw = pw * rw - px * rx - py * ry - pz * rz
+    tx = pw * rx + px * rw + py * rz - pz * ry
+    ty = pw * ry - px * rz + py * rw + pz * rx
+    tz = pw * rz + px * ry - py * rx + pz * rw
+    if tw < 0.0:
+        return -tw, -tx, -ty, -tz
+    return tw, tx, ty, tz
+
+
+@njit(inline="always")
+def _angle_over_sine(tw, s2):
+    """angle / sin(angle / 2) of a unit quaternion (w = tw >= 0, |v|^2 = s2), so that its
+    rotation vector is this times v; without atan2, which LLVM computes for every element
+    of a loop even behind a branch (29 ns a link, most of a Configurable Joint step's
+    set-up on small meshes) and which keeps the loop scalar.
+
+    tan(angle / 4) = |v| / (1 + w); two half-angle steps, t' = t / (1 + sqrt(1 + t^2)),
+    bring it to x = tan(angle / 16) <= tan(pi / 16), where atan(x) / x is summed as its
+    series to x^24 (the next term is below 1e-18). No division by |v|: exact at 0 too."""
+    d0 = 1.0 + tw
+    y2 = s2 / (d0 * d0)  # tan(angle / 4)^2 <= 1
+    d1 = 1.0 + math.sqrt(1.0 + y2)
+    z2 = y2 / (d1 * d1)  # tan(angle / 8)^2
+    d2 = 1.0 + math.sqrt(1.0 + z2)
+    x2 = z2 / (d2 * d2)  # tan(angle / 16)^2 <= 0.0396
+    series = 1.0 / 25.0
+    for k in range(11, -1, -1):  # atan(x) / x = sum (-x^2)^k / (2k + 1), Horner's rule
+        series = 1.0 / (2 * k + 1) - x2 * series
+    return 16.0 * series / (d0 * d1 * d2)
+
+
+@njit(inline="always")
+def _product(pw, px, py, pz, rw, rx, ry, rz):
+    """The unit quaternion p r, its w made >= 0 (the same turn, the short way)."""
+    tw = pw * rw - px * rx - py * ry - pz * rz
+    tx = pw * rx + px * rw + py * rz - pz * ry
+    ty = pw * ry - px * rz + py * rw + pz * rx
+    tz = pw * rz + px * ry - py * rx + pz * rw
+    if tw < 0.0:
+        return -tw, -tx, -ty, -tz
+    return tw, tx, ty, tz
+
+
+_ATAN_SERIES = tuple(1.0 / (2 * k + 1) for k in range(13))
+
+
+@njit(inline="always")
+def _angle_over_sine(tw, s2):
+    """angle / sin(angle / 2) of a unit quaternion (w = tw >= 0, |v|^2 = s2), so that its
+    rotation vector is this times v; without atan2, which LLVM computes for every element
+    of a loop even behind a branch (29 ns a link, most of a Configurable Joint step's
+    set-up on small meshes) and which keeps the loop scalar.
+
+    tan(angle / 4) = |v| / (1 + w); two half-angle steps, t' = t / (1 + sqrt(1 + t^2)),
+    bring it to x = tan(angle / 16) <= tan(pi / 16), where atan(x) / x is summed as its
+    series to x^24 (the next term is below 1e-18). No division by |v|: exact at 0 too."""
+    d0 = 1.0 + tw
+    y2 = s2 / (d0 * d0)  # tan(angle / 4)^2 <= 1
+    d1 = 1.0 + math.sqrt(1.0 + y2)
+    z2 = y2 / (d1 * d1)  # tan(angle / 8)^2
+    d2 = 1.0 + math.sqrt(1.0 + z2)
+    x2 = z2 / (d2 * d2)  # tan(angle / 16)^2 <= 0.0396
+    series = _ATAN_SERIES[12]  # atan(x) / x = sum (-x^2)^k / (2k + 1), by Horner's rule
+    for k in range(11, -1, -1):
+        series = _ATAN_SERIES[k] - x2 * series
+    return 16.0 * series / (d0 * d1 * d2)
+
+
+@njit(inline="always")
+def _product(pw, px, py, pz, rw, rx, ry, rz):
+    """The unit quaternion p r, its w made >= 0 (the same turn, the short way)."""
+    tw = pw * rw - px * rx - py * ry - pz * rz
+    tx = pw * rx + px * rw + py * rz - pz * ry
+    ty = pw * ry - px * rz + py * rw + pz * rx
+    tz = pw * rz + px * ry - py * rx + pz * rw
+    if tw < 0.0:
+        return -tw, -tx, -ty, -tz
+    return tw, tx, ty, tz
+
+
+@njit(inline="always")
+def _angle_over_sine(tw, s2):
+    """angle / sin(angle / 2) of a unit quaternion (w = tw >= 0, |v|^2 = s2), so that its
+    rotation vector is this times v; without atan2, which LLVM computes for every element
+    of a loop even behind a branch (29 ns a link, most of a Configurable Joint step's
+    set-up on small meshes) and which keeps the loop scalar.
+
+    tan(angle / 4) = |v| / (1 + w); two half-angle steps, t' = t / (1 + sqrt(1 + t^2)),
+    bring it to x = tan(angle / 16) <= tan(pi / 16), where atan(x) / x is summed as its
+    series to x^24 (the next term is below 1e-18). No division by |v|: exact at 0 too."""
+    d0 = 1.0 + tw
+    y2 = s2 / (d0 * d0)  # tan(angle / 4)^2 <= 1
+    d1 = 1.0 + math.sqrt(1.0 + y2)
+    z2 = y2 / (d1 * d1)  # tan(angle / 8)^2
+    d2 = 1.0 + math.sqrt(1.0 + z2)
+    x2 = z2 / (d2 * d2)  # tan(angle / 16)^2 <= 0.0396
+    # atan(x) / x = sum (-x^2)^k / (2k + 1), k <= 12, by Horner's rule in x^4 (two chains)
+    x4 = x2 * x2
+    even = 1.0 + x4 * (
+        1 / 5 + x4 * (1 / 9 + x4 * (1 / 13 + x4 * (1 / 17 + x4 * (1 / 21 + x4 / 25))))
+    )
+    odd = 1 / 3 + x4 * (1 / 7 + x4 * (1 / 11 + x4 * (1 / 15 + x4 * (1 / 19 + x4 / 23))))
+    return 16.0 * (even - x2 * odd) / (d0 * d1 * d2)
+
+
+@njit(inline="always")
+def turn_between(pw, px, py, pz, rw, rx, ry, rz):
+    """The rotation vector of the unit quaternion p r (w, x, y, z each), the angle in
+    [0, pi]."""
+    tw, tx, ty, tz = _product(pw, px, py, pz, rw, rx, ry, rz)
+    f = _angle_over_sine(tw, tx * tx + ty * ty + tz * tz)
     return f * tx, f * ty, f * tz
 
 
-@njit
+@kernel
 def relative_rotations(q, la, lb, R, out):
     """World-frame rotation vector of each link's child a relative to its parent b:
     R_b log(q_b^-1 q_a), the angle in [0, pi], into out (3, links)."""

@@ -32,8 +32,10 @@ from __future__ import annotations
 import hashlib
 import math
 from collections import namedtuple
+from collections.abc import Callable
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from springmesh.engines.msd import contacts as ct
@@ -84,8 +86,18 @@ Layout = namedtuple(
 Schedule = namedtuple("Schedule", ["on", "position", "quaternion"])
 Memory = namedtuple(
     "Memory",
-    ["keys", "slip", "lam", "index", "force", "triangle",
+    ["keys", "slip", "lam", "index", "force", "triangle", "order",
      "found_i", "found_f", "found_t", "found_w"],
+)  # fmt: skip
+# The step's work arrays (sized by the simulation and the contacts' capacity, made anew when
+# either changes): the step's problem as the solver takes it (velocities, positions and
+# forces component-major, node and body rotations, body mass matrices and forces, the
+# contacts' carried slip and normal force, their blocks and forces), scratch of the contact
+# search and of the contacts' sort, and the solver's own (solver.Scratch).
+Buffers = namedtuple(
+    "Buffers",
+    ["u", "u0", "x0", "force", "node_R", "rot_c", "body_R", "body_mass", "body_force",
+     "slip", "lam", "contact_s", "contact_f", "reach", "arms", "order", "solve"],
 )  # fmt: skip
 
 # the link laws of Model.law
@@ -110,16 +122,30 @@ def memory(cap: int, old: Memory | None = None, count: int = 0) -> Memory:
     """Contact arrays of capacity ``cap``, the first ``count`` of ``old``'s kept."""
     new = Memory(
         np.zeros(cap, np.int64), np.zeros((cap, 3)), np.zeros(cap), np.zeros((cap, 3), np.int64),
-        np.zeros((cap, 3)), np.zeros((cap, 3), np.int64), np.zeros((cap, 4), np.int64),
-        np.zeros((cap, 12)), np.zeros((cap, 3), np.int64), np.zeros((cap, 3)),
+        np.zeros((cap, 3)), np.zeros((cap, 3), np.int64), np.zeros(cap, np.int64),
+        np.zeros((cap, 4), np.int64), np.zeros((cap, 12)), np.zeros((cap, 3), np.int64),
+        np.zeros((cap, 3)),
     )  # fmt: skip
     if old is not None:
-        for a, b in zip(new[:6], old[:6], strict=True):
+        for a, b in zip(new[:7], old[:7], strict=True):
             a[:count] = b[:count]
     return new
 
 
-@sv.njit
+def buffers(n: int, n_rot: int, n_bodies: int, cap: int) -> Buffers:
+    """The step's work arrays for n nodes (n_rot of them rotating), n_bodies bodies and room
+    for ``cap`` contacts."""
+    nu = 3 * n + 3 * n_rot + 6 * n_bodies
+    z = np.zeros
+    return Buffers(
+        z(nu), z(nu), z((3, n)), z((3, n)), z((n_rot, 3, 3)), z((3, 3, n_rot)),
+        z((n_bodies, 3, 3)), z((n_bodies, 6, 6)), z((n_bodies, 6)), z((cap, 3)), z(cap),
+        z((cap, 6)), z((cap, 3)), z(n_bodies), z((ct.SURFACE_POINTS - 1, 3)),
+        z(cap, np.int64), sv.scratch(nu, n, n_rot, n_bodies, cap),
+    )  # fmt: skip
+
+
+@sv.kernel
 def _kinematic_velocities(h, bodies):
     """A kinematic body's velocity over this step: to its target (else it holds still)."""
     for b in range(bodies.mass.shape[0]):
@@ -138,7 +164,7 @@ def _kinematic_velocities(h, bodies):
         bodies.velocity[b, 3], bodies.velocity[b, 4], bodies.velocity[b, 5] = wx / h, wy / h, wz / h
 
 
-@sv.njit
+@sv.kernel
 def _link_variable(model, nodes, li):
     """The variable of link li's law (the order the solver's arrays have): w = x_b - x_a -
     offset for Spring Joints, the anchor error e = R_b^T (x_a - x_b) - d0 for Configurable
@@ -169,7 +195,7 @@ def _link_variable(model, nodes, li):
     )
 
 
-@sv.njit
+@sv.kernel
 def _set_coefficients(model, li, k, c):
     if model.law == CONFIGURABLE:
         j = model.joints
@@ -180,12 +206,13 @@ def _set_coefficients(model, li, k, c):
         model.springs.k[li], model.springs.c[li] = k, c
 
 
-@sv.njit
+@sv.kernel
 def _update_coefficients(model, nodes):
     """k = k0 + (strain alpha)^2, c = c0 + (strain beta)^2 at the start of the step (a broken
     link's k0 and c0 are 0 and stay so)."""
     for li in range(model.link_index.shape[0]):
-        if nodes.broken[model.link_index[li]]:
+        t = model.link_index[li]
+        if t < 0 or nodes.broken[t]:  # an empty slot (simulation.link_runs) or a torn link
             continue
         wx, wy, wz = _link_variable(model, nodes, li)
         s = strain_1(wx, wy, wz, model.rest[li], model.law == AXIAL)
@@ -193,14 +220,14 @@ def _update_coefficients(model, nodes):
         _set_coefficients(model, li, k, c)
 
 
-@sv.njit
+@sv.kernel
 def _tear(model, nodes, layout, counters):
     """Break, for good, the links that passed the material's strain or static force (its
     spring's, at the base stiffness)."""
     torn = False
     for li in range(model.link_index.shape[0]):
         t = model.link_index[li]
-        if nodes.broken[t]:
+        if t < 0 or nodes.broken[t]:
             continue
         wx, wy, wz = _link_variable(model, nodes, li)
         strain = strain_1(wx, wy, wz, model.rest[li], model.law == AXIAL)
@@ -225,58 +252,87 @@ def _tear(model, nodes, layout, counters):
         counters[TORE] = 1  # the surface opens: Python takes the torn links' triangles out
 
 
-@sv.njit
-def _find(model, nodes, bodies, layout, mem, R):
+@sv.kernel
+def _find(model, nodes, bodies, layout, mem, buf):
     """The step's contacts into mem.found_*; returns how many (written up to the capacity)."""
     cap = mem.found_i.shape[0]
-    b = bodies
+    b, R = bodies, buf.body_R
     count = ct.find_contacts(
         model.h, nodes.x, nodes.v, model.collider, nodes.node_free, model.radius,
         model.node_mass, model.node_mu, b.shape, R, b.position, b.velocity, b.half, b.radius,
         b.bound, b.mass, b.free, b.mu, model.ground, model.ground_z, model.ground_mu,
-        model.stiffness, mem.found_i, mem.found_f, cap,
+        model.stiffness, mem.found_i, mem.found_f, cap, buf.reach,
     )  # fmt: skip
     if layout.triangles.shape[0] > 0 and b.mass.shape[0] > 0:
         count = ct.find_surface_contacts(
             model.h, nodes.x, nodes.v, layout.triangles, nodes.node_free, model.radius,
             model.node_mass, model.node_mu, b.shape, R, b.position, b.velocity, b.half,
             b.radius, b.bound, b.mass, b.free, b.mu, model.stiffness, mem.found_i,
-            mem.found_f, mem.found_t, mem.found_w, count, cap,
+            mem.found_f, mem.found_t, mem.found_w, count, cap, buf.arms,
         )  # fmt: skip
     return count
 
 
-@sv.njit
-def _begin(model, nodes, bodies, layout, mem):
-    """The start of a step, up to the contacts: returns (body rotations, contact count)."""
-    nb = bodies.mass.shape[0]
-    R = np.empty((nb, 3, 3))
-    sv.quat_matrices(bodies.quaternion, R)
+@sv.kernel
+def _begin(model, nodes, bodies, layout, mem, buf):
+    """The start of a step, up to the contacts (the bodies' rotations into buf.body_R):
+    returns the contact count."""
+    sv.quat_matrices(bodies.quaternion, buf.body_R)
     _kinematic_velocities(model.h, bodies)
     if model.alpha > 0.0 or model.beta > 0.0:
         _update_coefficients(model, nodes)
-    return R, _find(model, nodes, bodies, layout, mem, R)
+    return _find(model, nodes, bodies, layout, mem, buf)
 
 
-@sv.njit
-def _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count):
-    """The arguments of solver.solve_step for this step (the problem as the solver sees it)."""
-    h, n_rot = model.h, model.n_rot
+@sv.njit(inline="always")
+def _contacts(mem, buf, C):
+    """The step's C contacts as the solver takes them (solver.evaluate): views of the ones
+    found (mem.found_*) and of their carried slip and normal force (buf)."""
+    fi, ff = mem.found_i, mem.found_f
+    return (
+        fi[:C, 0], fi[:C, 1], ff[:C, 0:3], fi[:C, 2], ff[:C, 3:6], ff[:C, 6:9], ff[:C, 9],
+        ff[:C, 10], ff[:C, 11], buf.slip[:C], buf.lam[:C], mem.found_t[:C], mem.found_w[:C],
+    )  # fmt: skip
+
+
+@sv.njit(inline="always")
+def _arguments(model, layout, mem, work, stats, buf, C):
+    """The arguments of solver.solve_step for this step, over the arrays ``_prepare`` filled
+    (views only: the same function, run as Python, gives tests the problem as numpy views)."""
+    step_nodes = (
+        model.h, model.n_rot, model.node_mass, model.node_drag, model.node_inertia,
+        model.node_angular_drag, buf.x0, buf.force, buf.rot_c,
+    )  # fmt: skip
+    wl = work[0]
+    step_work = (
+        wl[0], wl[1], wl[2], wl[3], wl[4], wl[5], wl[6], wl[7], buf.contact_s[:C],
+        buf.contact_f[:C], work[1], work[2], work[3],
+    )  # fmt: skip
+    settings = (
+        model.tol, model.rtol, model.max_newton, model.max_cg,
+        int(stats[0]),  # the last step's Newton iterations (solve_step's first forcing)
+    )  # fmt: skip
+    return (
+        buf.u, buf.u0, layout.free, layout.inv_mass, step_nodes, model.springs, model.joints,
+        (buf.body_mass, buf.body_force), _contacts(mem, buf, C), step_work, settings, stats,
+        buf.solve,
+    )  # fmt: skip
+
+
+@sv.kernel
+def _prepare(model, nodes, bodies, layout, mem, counters, buf, count):
+    """This step's problem into ``buf`` (see _arguments): the contacts' carried friction,
+    the rotations, positions and forces component-major, the bodies' mass matrices, the
+    velocities at the start and the first guess."""
+    n_rot = model.n_rot
     n, nb = nodes.x.shape[0], bodies.mass.shape[0]
     C = count
-    fi, ff = mem.found_i, mem.found_f
-    c_node, c_body_a, c_body_b = fi[:C, 0].copy(), fi[:C, 1].copy(), fi[:C, 2].copy()
-    keys = fi[:C, 3].copy()
-    c_arm_a, c_arm_b, c_normal = ff[:C, 0:3].copy(), ff[:C, 3:6].copy(), ff[:C, 6:9].copy()
-    c_gap, c_kappa, c_mu = ff[:C, 9].copy(), ff[:C, 10].copy(), ff[:C, 11].copy()
-    c_tri, c_bary = mem.found_t[:C].copy(), mem.found_w[:C].copy()
+    c_node, _, _, _, _, c_normal, _, c_kappa, _, slip, lam, _, _ = _contacts(mem, buf, C)
     # Friction's memory: the last step's contacts, matched by key.
-    slip, lam = np.zeros((C, 3)), np.zeros(C)
     P = counters[COUNT]
-    order = np.argsort(mem.keys[:P], kind="mergesort")
     ct.carry_contacts(
-        keys, c_normal, mem.keys[:P][order], mem.slip[:P][order], mem.lam[:P][order],
-        mem.index[:P, 2][order], bodies.last_turn, slip, lam,
+        mem.found_i[:C, 3], c_normal, mem.keys, mem.order[:P], mem.slip, mem.lam,
+        mem.index[:, 2], bodies.last_turn, slip, lam,
     )  # fmt: skip
     # With contact_penetration a node's contact stiffens with its load: the last step's
     # normal force over that fraction of the node radius, so that a heavy load does not sink
@@ -289,14 +345,10 @@ def _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
             if c_node[c] != sv.WORLD:  # side A a node or a surface triangle, not a body
                 base = c_kappa[c]
                 c_kappa[c] = min(max(lam[c] * scale, base), model.load_stiffening * base)
-    contacts = (
-        c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap, c_kappa, c_mu, slip,
-        lam, c_tri, c_bary,
-    )  # fmt: skip
     # Node rotations at the start of the step (component-major), each joint's relative one.
-    Rc = np.zeros((3, 3, n_rot))
+    Rc = buf.rot_c
     if n_rot > 0:
-        Rn = np.empty((n_rot, 3, 3))
+        Rn = buf.node_R
         sv.quat_matrices(nodes.q, Rn)
         j = model.joints
         sv.relative_rotations(nodes.q, j.a, j.b, Rn, j.theta0)
@@ -304,13 +356,18 @@ def _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
             for c in range(3):
                 for i in range(n_rot):
                     Rc[r, c, i] = Rn[i, r, c]
-    step_nodes = (
-        h, n_rot, model.node_mass, model.node_drag, model.node_inertia,
-        model.node_angular_drag, nodes.x.T.copy(), nodes.force.T.copy(), Rc,
-    )  # fmt: skip
-    body_mass, body_force = np.zeros((nb, 6, 6)), np.zeros((nb, 6))
+    x0, force = buf.x0, buf.force
+    for d in range(3):
+        for i in range(n):
+            x0[d, i] = nodes.x[i, d]
+            force[d, i] = nodes.force[i, d]
+    body_mass, body_force, R = buf.body_mass, buf.body_force, buf.body_R
     for b in range(nb):
         m = bodies.mass[b]
+        for r in range(6):
+            body_force[b, r] = 0.0
+            for c in range(6):
+                body_mass[b, r, c] = 0.0
         for r in range(3):
             body_mass[b, r, r] = m
             for c in range(3):  # R diag(I) R^T
@@ -322,7 +379,7 @@ def _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
     # Unknowns: node velocities, node angular velocities, body velocities.
     rot_off, body_off = 3 * n, 3 * n + 3 * n_rot
     nu = body_off + 6 * nb
-    u0 = np.empty(nu)
+    u0, u = buf.u0, buf.u
     for d in range(3):
         for i in range(n):
             u0[d * n + i] = nodes.v[i, d]
@@ -331,35 +388,22 @@ def _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
     for b in range(nb):
         for k in range(6):
             u0[body_off + 6 * b + k] = bodies.velocity[b, k]
-    for j in layout.pinned_dofs:
+    pinned, pinned_rot = layout.pinned_dofs, layout.pinned_rot_dofs
+    for t in range(pinned.shape[0]):
+        j = pinned[t]
         u0[j] = nodes.pin_velocity[j % n, j // n]
-    for j in layout.pinned_rot_dofs:
-        u0[j] = 0.0
-    u = u0.copy()
+    for t in range(pinned_rot.shape[0]):
+        u0[pinned_rot[t]] = 0.0
     last = layout.last_change
-    if counters[HAS_LAST] and last.shape[0] == nu:
+    guess = counters[HAS_LAST] and last.shape[0] == nu
+    for j in range(nu):
         # The first guess: the last step's velocity change again (the motion is smooth where
         # it is damped; a guess never changes the answer, only the work).
-        for j in range(nu):
-            if layout.free[j]:
-                u[j] += last[j]
-    wl = work[0]
-    step_work = (
-        wl[0], wl[1], wl[2], wl[3], wl[4], wl[5], wl[6], wl[7], np.zeros((C, 6)),
-        np.zeros((C, 3)), work[1], work[2], work[3],
-    )  # fmt: skip
-    settings = (
-        model.tol, model.rtol, model.max_newton, model.max_cg,
-        int(stats[0]),  # the last step's Newton iterations (solve_step's first forcing)
-    )  # fmt: skip
-    return (
-        u, u0, layout.free, layout.inv_mass, step_nodes, model.springs, model.joints,
-        (body_mass, body_force), contacts, step_work, settings, stats,
-    )  # fmt: skip
+        u[j] = u0[j] + last[j] if guess and layout.free[j] else u0[j]
 
 
-@sv.njit
-def _finish(model, nodes, bodies, layout, mem, counters, totals, args):
+@sv.kernel
+def _finish(model, nodes, bodies, layout, mem, counters, totals, args, buf):
     """After the solve: the contacts' slip and forces into memory, the diagnostics, and the
     state advanced by the step's velocities."""
     u, u0 = args[0], args[1]
@@ -385,6 +429,7 @@ def _finish(model, nodes, bodies, layout, mem, counters, totals, args):
             mem.index[c, k] = fi[c, k]
             mem.force[c, k] = step_work[9][c, k]
             mem.triangle[c, k] = contacts[11][c, k]
+    ct.key_order(mem.keys[:C], mem.order[:C], buf.order[:C])  # the next step looks them up
     counters[COUNT] = C
     # Advance.
     last = layout.last_change
@@ -411,8 +456,10 @@ def _finish(model, nodes, bodies, layout, mem, counters, totals, args):
         sv.integrate_rotations(bodies.quaternion, bodies.velocity[:, 3:], h)
         for b in range(nb):
             if bodies.target_on[b]:
-                bodies.position[b] = bodies.target_position[b]
-                bodies.quaternion[b] = bodies.target_quaternion[b]
+                for k in range(3):
+                    bodies.position[b, k] = bodies.target_position[b, k]
+                for k in range(4):
+                    bodies.quaternion[b, k] = bodies.target_quaternion[b, k]
                 bodies.target_on[b] = False
     if model.break_strain < np.inf or model.break_force < np.inf:
         _tear(model, nodes, layout, counters)
@@ -432,13 +479,13 @@ def _entry_points(sources: str) -> tuple:
     """The compiled entry points, cached with everything they call inside (see
     ``sources_digest``)."""
 
-    @sv.njit(cache=True)
-    def advance(steps, plan, model, nodes, bodies, layout, mem, counters, work, stats, totals):
+    @sv.njit(cache=True, refcounts=False)
+    def advance(steps, plan, model, nodes, bodies, layout, mem, counters, work, stats, totals, buf):
         """Up to ``steps`` steps, the kinematic targets of ``plan`` (a Schedule) set before
-        each of its steps; returns how many were made. It stops early where Python must act:
-        a step found more contacts than ``mem`` holds (``counters[NEEDED]``: the capacity it
-        needs; the step is made again with room), or a link tore and the surface must open
-        (``counters[TORE]``)."""
+        each of its steps, in ``buf``'s arrays (Buffers); returns how many were made. It
+        stops early where Python must act: a step found more contacts than ``mem`` holds
+        (``counters[NEEDED]``: the capacity it needs; the step is made again with room), or
+        a link tore and the surface must open (``counters[TORE]``)."""
         if not sources:
             raise ValueError("no sources")
         counters[NEEDED] = counters[TORE] = 0
@@ -447,39 +494,60 @@ def _entry_points(sources: str) -> tuple:
                 for b in range(plan.on.shape[1]):
                     if plan.on[s, b]:
                         bodies.target_on[b] = True
-                        bodies.target_position[b] = plan.position[s, b]
-                        bodies.target_quaternion[b] = plan.quaternion[s, b]
-            R, count = _begin(model, nodes, bodies, layout, mem)
+                        for k in range(3):
+                            bodies.target_position[b, k] = plan.position[s, b, k]
+                        for k in range(4):
+                            bodies.target_quaternion[b, k] = plan.quaternion[s, b, k]
+            count = _begin(model, nodes, bodies, layout, mem, buf)
             if count > mem.found_i.shape[0]:
                 counters[NEEDED] = count
                 return s
-            args = _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
+            _prepare(model, nodes, bodies, layout, mem, counters, buf, count)
+            args = _arguments(model, layout, mem, work, stats, buf, count)
             sv.solve_step(*args)
-            _finish(model, nodes, bodies, layout, mem, counters, totals, args)
+            _finish(model, nodes, bodies, layout, mem, counters, totals, args, buf)
             if counters[TORE]:
                 return s + 1
         return steps
 
-    @sv.njit(cache=True)
-    def contacts_needed(model, nodes, bodies, layout, mem):
+    @sv.njit(cache=True, refcounts=False)
+    def contacts_needed(model, nodes, bodies, layout, mem, buf):
         """How many contacts the next step will have (``problem`` needs room for them)."""
         if not sources:
             raise ValueError("no sources")
-        return _begin(model, nodes, bodies, layout, mem)[1]
+        return _begin(model, nodes, bodies, layout, mem, buf)
 
-    @sv.njit(cache=True)
-    def problem(model, nodes, bodies, layout, mem, counters, work, stats):
-        """The next step's problem without making the step, where ``mem`` has room for its
-        contacts (``contacts_needed``); tests check the solver's derivatives on it."""
+    @sv.njit(cache=True, refcounts=False)
+    def prepare(model, nodes, bodies, layout, mem, counters, buf):
+        """The next step's problem into ``buf`` without making the step, where ``mem`` has
+        room for its contacts (``contacts_needed``); returns the contact count (tests take
+        the problem from there: ``arguments``)."""
         if not sources:
             raise ValueError("no sources")
-        R, count = _begin(model, nodes, bodies, layout, mem)
-        return _problem(model, nodes, bodies, layout, mem, counters, work, stats, R, count)
+        count = _begin(model, nodes, bodies, layout, mem, buf)
+        _prepare(model, nodes, bodies, layout, mem, counters, buf, count)
+        return count
 
-    return advance, contacts_needed, problem
+    return advance, contacts_needed, prepare
 
 
-advance, contacts_needed, problem = _entry_points(sources_digest())
+advance, contacts_needed, prepare = _entry_points(sources_digest())
+arguments = _arguments.py_func  # the solver's arguments over a prepared step, as numpy views
+
+
+def entry(args: tuple) -> Callable[..., int] | None:
+    """``advance``'s compiled entry point for ``args`` (all but ``steps`` and ``plan``), where
+    it is compiled for their types, else None. Calling it skips numba's dispatch, which types
+    every array of the nested tuples anew at each call: on a 2x2-cell scene a step inside
+    ``step(n)`` costs 6 us, and ``step(1)`` 36 us through the dispatcher, 10 us through
+    this (docs/msd.md, "Fixed cost"). The entry point unboxes the types it was compiled for:
+    ask again whenever an argument is replaced."""
+    try:
+        sig = tuple(numba.typeof(a) for a in (0, NO_SCHEDULE, *args))
+        compiled = advance.overloads.get(sig)
+        return None if compiled is None else compiled.entry_point
+    except Exception:  # noqa: BLE001 - numba's own interface: the dispatcher still works
+        return None
 
 
 def cached() -> bool | None:

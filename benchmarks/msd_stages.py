@@ -1,0 +1,125 @@
+"""Time each stage of msd's step on one scene, with compiled loops that call it N times over
+the step's own arguments (where a step's time goes: docs/msd.md, "Fixed cost").
+
+    .venv/bin/python benchmarks/msd_stages.py --cells 5 --joint spring
+
+The scene is ``springmesh bench --workload grids``'s: C x C cells on 20 x 20 m, Unity's
+joints, a 10 kg cube of edge 4 m, after 20 steps. Pin it to one core (``taskset -c 0``) to
+compare runs. The loops compile on the first run (a minute or two).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from springmesh import engines
+from springmesh.engines.msd import solver as sv
+from springmesh.engines.msd import step as kernel
+from springmesh.material import Material
+from springmesh.scene import Box, Scene
+from springmesh.topology import grid
+
+
+@sv.kernel
+def _solve(n, args, guess):
+    for _ in range(n):
+        for j in range(guess.shape[0]):
+            args[0][j] = guess[j]
+        sv.solve_step(*args)
+
+
+@sv.kernel
+def _evaluate(n, first, a, grad):
+    s = 0.0
+    for _ in range(n):
+        s += sv.evaluate(a[0], a[1], a[4], a[5], a[6], a[7], a[8], a[9], grad, first)
+    return s
+
+
+@sv.kernel
+def _hess_mul(n, a, p, out):
+    for _ in range(n):
+        sv.hess_mul(p, out, a[4], a[5], a[6], a[7], a[8], a[9])
+
+
+@sv.kernel
+def _preconditioner(n, a):
+    for _ in range(n):
+        sv.preconditioner(a[4][0], a[4][1], a[7], a[8], a[9], a[2], a[12])
+
+
+@sv.kernel
+def _precondition(n, a, r, z):
+    b, s = a[12], 0.0
+    for _ in range(n):
+        s += sv.precondition(r, z, a[4][6].shape[1], a[4][1], b.node_inv, b.body_inv,
+                             b.coupled_inv)  # fmt: skip
+    return s
+
+
+@sv.kernel
+def _begin(n, model, nodes, bodies, layout, mem, buf):
+    c = 0
+    for _ in range(n):
+        c += kernel._begin(model, nodes, bodies, layout, mem, buf)
+    return c
+
+
+@sv.kernel
+def _prepare(n, model, nodes, bodies, layout, mem, counters, buf, count):
+    for _ in range(n):
+        kernel._prepare(model, nodes, bodies, layout, mem, counters, buf, count)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--cells", type=int, default=5)
+    p.add_argument("--joint", choices=("spring", "configurable"), default="spring")
+    p.add_argument("--repeats", type=int, default=2000)
+    a = p.parse_args()
+    top = grid((a.cells, a.cells), size=(20, 20))
+    mat = Material(joint=a.joint, spring_model="unity")
+    sim = engines.build(Scene(top, mat, (Box(edge=4, mass=10),)), "msd")
+    sim.step(20)
+    n = a.repeats
+    d0 = sim.diagnostics.steps, sim.diagnostics.newton_iterations, sim.diagnostics.cg_iterations
+    t0 = time.perf_counter()
+    sim.step(n)
+    d = sim.diagnostics
+    print(f"{'step (inside step(n))':28s} {(time.perf_counter() - t0) / n * 1e6:9.2f} us  "
+          f"Newton {(d.newton_iterations - d0[1]) / n:.2f}, CG {(d.cg_iterations - d0[2]) / n:.1f}"
+          " a step")  # fmt: skip
+    args = sim._step_problem()
+    guess = args[0].copy()
+    grad, p_, out = np.zeros_like(guess), np.ones_like(guess), np.zeros_like(guess)
+    model, nodes, bodies, layout, mem, counters, _, _, _, buf = sim._kernel_args()
+    count = len(args[8][0])
+
+    def timed(name, f, *rest):
+        f(1, *rest)
+        best = min(_once(f, n, rest) for _ in range(3))
+        print(f"{name:28s} {best * 1e6:9.2f} us")
+
+    timed("begin (contacts)", _begin, model, nodes, bodies, layout, mem, buf)
+    timed("prepare (the step's problem)", _prepare, model, nodes, bodies, layout, mem,
+          counters, buf, count)  # fmt: skip
+    timed("solve (this step's)", _solve, args, guess)
+    print(f"{'':28s} Newton {args[11][0]:.0f}, CG {args[11][1]:.0f}")
+    timed("evaluate with blocks", _evaluate, True, args, grad)
+    timed("evaluate", _evaluate, False, args, grad)
+    timed("Hessian product", _hess_mul, args, p_, out)
+    timed("preconditioner set-up", _preconditioner, args)
+    timed("precondition", _precondition, args, p_, out)
+
+
+def _once(f, n, rest) -> float:
+    t0 = time.perf_counter()
+    f(n, *rest)
+    return (time.perf_counter() - t0) / n
+
+
+if __name__ == "__main__":
+    main()
