@@ -189,6 +189,36 @@ def test_the_viewer_records_a_usd_run(app, tmp_path):
     assert stage.GetPrimAtPath("/World/Objects/object_0").IsValid()  # the configured cube
 
 
+@pytest.mark.parametrize("gripper", ["robotiq-2f85", "abb-smart"])
+def test_frames_draw_the_models_fingers(app, gripper):
+    """Offscreen frames (screenshots, recordings, ``grasp --video``) draw the model's own
+    finger meshes, decimated to a bounded number of faces, where the fingers are, instead
+    of the pads' boxes."""
+    import time
+
+    from springmesh.viewer.capture import draw_frame, fitted_renderer
+    from springmesh.viewer.config import Show
+    from springmesh.viewer.look import FRAME_FACES, finger_poses, finger_triangles
+
+    app.start_grasp(gripper, 0.08)
+    visuals = app.grasp.spec.table.visuals
+    if not visuals:
+        pytest.skip(f"{gripper}'s package is not installed")
+    tri, rgb = finger_triangles(app.grasp)
+    # (the SmartGripper's meshes decimate to about a fifth: their faces barely share edges)
+    model_faces = sum(len(v.faces) for v in visuals)
+    assert 0 < len(tri) <= max(FRAME_FACES * len(visuals), model_faces // 4)
+    assert rgb.shape == (len(tri), 3)
+    # every triangle near its mesh's pose (the hand spans some 0.25 m)
+    assert np.linalg.norm(tri.mean(axis=(0, 1)) - finger_poses(app.grasp)[0].mean(axis=0)) < 0.25
+    r = fitted_renderer(app.sim, app.grasp, 320, 240)
+    t0 = time.perf_counter()
+    with_fingers = draw_frame(r, app.sim, app.grasp)
+    assert time.perf_counter() - t0 < 5.0  # decimated: a frame, not a minute
+    without = draw_frame(r, app.sim, app.grasp, Show(objects=False))
+    assert (np.abs(with_fingers.astype(int) - without).sum(axis=2) > 60).sum() > 50
+
+
 def test_viewer_runs_the_grasp(app):
     app.start_grasp("abb-smart", 0.08)
     assert app.grasp is not None and len(app.sync.pads) == 3

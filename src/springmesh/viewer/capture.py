@@ -17,7 +17,7 @@ from springmesh.errors import ParameterError
 from springmesh.gripper import GraspResult, GraspRun
 from springmesh.measure import intact_triangles
 from springmesh.viewer.config import Show
-from springmesh.viewer.look import boxes, height_range, view_points
+from springmesh.viewer.look import boxes, finger_triangles, height_range, view_points
 from springmesh.viewer.render import FrameData, Renderer, VideoWriter, write_png
 
 RECORD_FPS = 25.0  # viewer recordings: frames per simulated second
@@ -40,9 +40,13 @@ def draw_frame(
     show = show or Show()
     state = sim.state()
     scene = sim.scene
-    centres, quats, halves, colors = boxes(sim, state, grasp)
+    # with the model's own fingers drawn, the pads and the palm are theirs to show
+    fingers, finger_rgb = finger_triangles(grasp) if grasp is not None else (None, None)
+    drawn = fingers is not None and len(fingers) > 0
+    centres, quats, halves, colors = boxes(sim, state, grasp, gripper=not drawn)
     if not show.objects:
         centres, quats, halves, colors = (a[:0] for a in (centres, quats, halves, colors))
+        drawn = False
     caption = f"t = {state.time:5.2f} s"
     if grasp is not None:
         caption = f"{grasp.spec.name}  {caption}  {grasp.phase_name}"
@@ -55,6 +59,8 @@ def draw_frame(
             state.node_positions, top.triangles[intact],
             links=links if show.links else None, show_nodes=show.nodes,
             box_centres=centres, box_quats=quats, box_halves=halves, box_colors=colors,
+            solid_triangles=fingers if drawn else np.zeros((0, 3, 3)),
+            solid_colors=finger_rgb if drawn else np.zeros((0, 3)),
             ground=scene.ground.height if scene.ground is not None else None,
             caption=caption, color_range=height_range(scene, grasp),
         )

@@ -99,6 +99,9 @@ class FrameData:
     box_quats: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 4)))
     box_halves: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
     box_colors: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+    # other meshes as world triangles (F, 3, 3) and their colours (F, 3): a gripper's fingers
+    solid_triangles: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3, 3)))
+    solid_colors: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
     ground: float | None = None  # height of a ground plane to draw
     caption: str = ""
     color_range: tuple[float, float] | None = None  # heights of blue and red; None: auto
@@ -160,8 +163,11 @@ class Renderer:
         quads = np.concatenate([tri, tri[:, 2:3]], axis=1)
         box = box_quads(frame.box_centres, frame.box_quats, frame.box_halves)
         box_rgb = np.repeat(np.asarray(frame.box_colors, float).reshape(-1, 3), 6, axis=0)
-        faces = np.concatenate([quads, box])
-        rgb = np.concatenate([tri_rgb, box_rgb])
+        solid = np.asarray(frame.solid_triangles, float).reshape(-1, 3, 3)
+        faces = np.concatenate([quads, box, np.concatenate([solid, solid[:, 2:3]], axis=1)])
+        rgb = np.concatenate(
+            [tri_rgb, box_rgb, np.asarray(frame.solid_colors, float).reshape(-1, 3)]
+        )
         if frame.ground is not None:
             ext = np.ptp(pos[:, :2], axis=0).max() * 1.5 + 0.2
             c = (pos.max(axis=0) + pos.min(axis=0)) / 2

@@ -13,13 +13,13 @@ from springmesh.engines import Simulation, State, Tearing
 from springmesh.gripper import GraspRun
 from springmesh.io import surface_mesh
 from springmesh.measure import intact_triangles
-from springmesh.rotations import quat_multiply, rotation
 from springmesh.topology import Topology
 from springmesh.viewer.config import Show
 from springmesh.viewer.look import (
     GRIPPER_COLORS,
     OBJECT_COLOR,
     boxes,
+    finger_poses,
     half_sizes,
     rgb8,
     view_points,
@@ -153,12 +153,8 @@ class SceneSync:
                     h.position, h.wxyz = c, q
 
     def finger_poses(self) -> tuple[np.ndarray, np.ndarray]:
-        """World positions (V, 3) and quaternions (V, 4) of the model's visual meshes: the
-        table's poses at the fingers' opening, carried by the hand."""
-        g = self.grasp.gripper
-        p, q = g.spec.table.visual_poses(g.opening)
-        world_q = quat_multiply(np.tile(g.quaternion, (len(q), 1)), q)
-        return g.position + rotation(g.quaternion).apply(p), world_q
+        """World positions (V, 3) and quaternions (V, 4) of the model's visual meshes."""
+        return finger_poses(self.grasp)
 
     def set_visibility(self, show: Show) -> None:
         self.mesh.visible = show.mesh
