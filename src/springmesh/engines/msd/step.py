@@ -2,7 +2,7 @@
 
 Everything a step does happens here, in compiled code with the GIL released: the kinematic
 bodies' velocities, the strain-dependent coefficients, finding the contacts and carrying
-friction's memory over, the step's problem (``problem``), the solve (solver.solve_step), the
+friction's memory over, the step's problem (``_prepare``), the solve (solver.solve_step), the
 contacts' slip and forces, advancing positions and orientations, and tearing. Python only
 builds the arrays (simulation.py) and reads them back.
 
@@ -15,8 +15,10 @@ The arrays that cross the boundary are named tuples, each a group that changes t
 - ``Bodies``: rigid and kinematic bodies (shapes, poses, velocities, kinematic targets).
 - ``Layout``: which unknowns are free, their inverse masses, the pinned unknowns, the last
   step's velocity change (the first guess), the surface triangles.
-- ``Memory``: the contacts of the last step (friction's memory, the reports) and the arrays
-  the next step's contacts are found into, all of one capacity.
+- ``Memory``: the contacts of the last step (friction's memory, the reports, their order by
+  key) and the arrays the next step's contacts are found into, all of one capacity.
+- ``Buffers``: the step's work arrays, the solver's among them (solver.Scratch), made when a
+  size changes: no kernel allocates, and none counts references (solver.kernel).
 
 ``counters`` (int64): contacts in memory, whether ``last_change`` holds a step, the capacity a
 step needed (0: it had room), whether a link tore where the surface must open. ``stats``
@@ -512,7 +514,7 @@ def _entry_points(sources: str) -> tuple:
 
     @sv.njit(cache=True, refcounts=False)
     def contacts_needed(model, nodes, bodies, layout, mem, buf):
-        """How many contacts the next step will have (``problem`` needs room for them)."""
+        """How many contacts the next step will have (``prepare`` needs room for them)."""
         if not sources:
             raise ValueError("no sources")
         return _begin(model, nodes, bodies, layout, mem, buf)
