@@ -93,9 +93,12 @@ def _frame_mesh(visual: Visual, max_faces: int) -> tuple[np.ndarray, np.ndarray]
     if key not in _FRAME_MESHES:
         v, f = np.asarray(visual.vertices, float), np.asarray(visual.faces, np.int64)
         if len(f) > max_faces:
-            import fast_simplification
-
-            v, f = fast_simplification.simplify(v, f, target_count=max_faces)
+            try:  # the grippers extra has it; without it the frame draws every face
+                import fast_simplification
+            except ImportError:
+                fast_simplification = None
+            if fast_simplification is not None:
+                v, f = fast_simplification.simplify(v, f, target_count=max_faces)
         _FRAME_MESHES[key] = (visual, np.asarray(v, float), np.asarray(f, np.int64))
     return _FRAME_MESHES[key][1:]
 

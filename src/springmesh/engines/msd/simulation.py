@@ -292,7 +292,7 @@ class MsdSimulation:
             np.zeros(max(n, ns, nj)),  # an energy per node or link, summed in a fixed order
         )  # fmt: skip
         self._args: tuple | None = None  # the kernel's arguments (see _kernel_args)
-        self._entry = None
+        self._entry: Callable[..., int] | None = None  # advance, compiled for self._args
 
     # -- building ----------------------------------------------------------------------------
     def _add_body(self, o: RigidObject, position: np.ndarray) -> int:
@@ -309,7 +309,7 @@ class MsdSimulation:
         work arrays, step.Buffers, are made anew then: their sizes are the nodes', the
         bodies' and the contacts' capacity)."""
         if self._args is None:
-            self._entry: Callable[..., int] | None = None  # compiled for these arguments
+            self._entry = None
             buf = kernel.buffers(
                 len(self._nodes.x), self._n_rot, len(self._bodies), len(self._memory.keys)
             )
