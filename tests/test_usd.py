@@ -121,9 +121,10 @@ def test_simulate_writes_its_run_and_the_last_frame_is_at_rest(tmp_path, capsys)
 
 
 def test_a_grasp_writes_the_pads_time_sampled(tmp_path, capsys):
+    # OnRobot RG2: no package ships its model, so its pads are the data sheet's boxes
     out = tmp_path / "grasp.usdc"
-    args = ["grasp", "--engine", "msd", "--cells", "6", "6", "--size", "0.3", "0.3",
-            "--usd", str(out), "--json"]  # fmt: skip
+    args = ["grasp", "--engine", "msd", "--gripper", "onrobot-rg2", "--cells", "6", "6",
+            "--size", "0.3", "0.3", "--usd", str(out), "--json"]  # fmt: skip
     assert main(args) == 0
     stage = _open(out)
     pads = [stage.GetPrimAtPath(f"/World/Gripper/pad_{i}") for i in range(2)]
@@ -134,7 +135,29 @@ def test_a_grasp_writes_the_pads_time_sampled(tmp_path, capsys):
     scale = np.array(ops[2].Get())
     from springmesh.gripper import preset
 
-    np.testing.assert_allclose(scale, 2 * preset("robotiq-2f85").pad_half_size, rtol=1e-6)
+    np.testing.assert_allclose(scale, 2 * preset("onrobot-rg2").pad_half_size, rtol=1e-6)
+
+
+def test_a_grasp_with_a_model_writes_its_finger_meshes_time_sampled(tmp_path, capsys):
+    from springmesh.gripper import preset
+
+    visuals = preset("robotiq-2f85").table.visuals
+    if not visuals:
+        pytest.skip("robosuite (the grippers extra) is not installed")
+    out = tmp_path / "grasp.usda"
+    args = ["grasp", "--engine", "msd", "--gripper", "robotiq-2f85", "--cells", "6", "6",
+            "--size", "0.3", "0.3", "--usd", str(out), "--json"]  # fmt: skip
+    assert main(args) == 0
+    stage = _open(out)
+    assert not stage.GetPrimAtPath("/World/Gripper/pad_0").IsValid()  # the model's, not boxes
+    parts = [stage.GetPrimAtPath(f"/World/Gripper/model/part_{i}") for i in range(len(visuals))]
+    assert all(p.IsValid() and p.GetTypeName() == "Mesh" for p in parts)
+    mesh = UsdGeom.Mesh(parts[0])
+    assert len(mesh.GetPointsAttr().Get()) == len(visuals[0].vertices)
+    assert len(mesh.GetFaceVertexIndicesAttr().Get()) == 3 * len(visuals[0].faces)
+    ops = UsdGeom.Xformable(parts[0]).GetOrderedXformOps()
+    heights = [ops[0].Get(t)[2] for t in ops[0].GetTimeSamples()]
+    assert max(heights) - min(heights) > 0.05  # the fingers went up with the hand
 
 
 def _physics(tmp_path, joint, model="unity"):

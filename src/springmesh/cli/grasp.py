@@ -77,7 +77,10 @@ def grasp(
     if usd is not None:
         from springmesh.io.usd import Recorder
 
-        recorder = Recorder(run.sim, fps, pad_half_size=spec.pad_half_size)
+        recorder = Recorder(
+            run.sim, fps, pad_half_size=spec.pad_half_size, parts=spec.table.visuals,
+            part_poses=run.gripper.visual_poses,
+        )  # fmt: skip
         recorder.offer()
     on_step = None if recorder is None else (lambda r: recorder.offer(r.sim))
     if video is None:

@@ -133,6 +133,14 @@ class Gripper:
         centre = self.position + quat_rotate(self.quaternion, [0.0, 0.0, length / 2 + half[2]])
         return centre, half
 
+    def visual_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (V, 3) and quaternions (V, 4) of the model's visual meshes
+        (``spec.table.visuals``): the table's poses at the fingers' opening, carried by the
+        hand. Empty for a box preset."""
+        p, q = self.spec.table.visual_poses(self.opening)
+        world_q = quat_multiply(np.tile(self.quaternion, (len(q), 1)), q)
+        return self.position + rotation(self.quaternion).apply(p), world_q
+
     def boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Centres (3, 3), quaternions (3, 4), half sizes (3, 3) of the pads and the palm."""
         palm_c, palm_h = self.palm()

@@ -6,7 +6,8 @@ What is written:
 - optionally the node spheres as ``UsdGeom.Points`` at /World/Nodes, widths 2 r;
 - a run (``Recorder``): the mesh's points, normals and colours time-sampled at a frame rate,
   the rigid objects and gripper pads as cubes at /World/Objects and /World/Gripper with
-  time-sampled poses, ``timeCodesPerSecond`` the frame rate (time code = frame);
+  time-sampled poses (or a gripper model's own visual meshes at /World/Gripper/model),
+  ``timeCodesPerSecond`` the frame rate (time code = frame);
 - the paper's own construction for PhysX readers (rigid bodies and joints in UsdPhysics) is
   written by ``springmesh.engines.physx.usd_physics`` on these helpers: it is the PhysX
   realization's, as the MJCF writer is MuJoCo's.
@@ -175,11 +176,35 @@ def write_mesh(
     return _save(stage, path)
 
 
+def _part(stage, path: str, part) -> object:
+    """A rigid visual mesh (``part``: name, vertices, faces, rgba, in its own frame) as a
+    ``UsdGeom.Mesh`` with translate and orient ops, to animate."""
+    Gf, _, _, UsdGeom, _, _, Vt = _pxr()
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    faces = np.asarray(part.faces, np.int32)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(part.vertices, np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(faces), 3, np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(faces.ravel()))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateDisplayColorAttr([Gf.Vec3f(*map(float, part.rgba[:3]))])
+    xf = UsdGeom.Xformable(mesh)
+    xf.AddTranslateOp()
+    xf.AddOrientOp()
+    return mesh
+
+
 class Recorder:
     """A run as time samples: ``offer`` the simulation after each step; a frame is taken each
-    1/fps seconds of simulated time (the first at once). ``write`` saves the file."""
+    1/fps seconds of simulated time (the first at once). ``write`` saves the file.
 
-    def __init__(self, sim, fps: float = 30.0, pad_half_size=None) -> None:
+    ``parts``: a gripper model's visual meshes (each with ``name``, ``vertices``, ``faces``,
+    ``rgba``), written once at /World/Gripper/model and posed at every frame by
+    ``part_poses()`` (world positions (V, 3), quaternions (V, 4)); the pads' boxes are then
+    left out, as the viewer leaves them out."""
+
+    def __init__(
+        self, sim, fps: float = 30.0, pad_half_size=None, parts=(), part_poses=None
+    ) -> None:
         self.fps = check_positive("fps", fps)
         self.pad = _Pad((0.01, 0.01, 0.01) if pad_half_size is None else pad_half_size)
         self.sim = sim
@@ -188,6 +213,10 @@ class Recorder:
         self.stage = _new_stage(self.fps, "springmesh: a simulated run (time code = frame)")
         self.mesh, self.color = _mesh(self.stage, self.top, self.top.positions)
         self._shapes: dict[str, object] = {}
+        self._parts = [
+            _part(self.stage, f"/World/Gripper/model/part_{i}", p) for i, p in enumerate(parts)
+        ]
+        self._part_poses = part_poses if self._parts else None
         self._start = sim.time
         self._frames = 0
 
@@ -208,8 +237,11 @@ class Recorder:
         for k, obj in enumerate(getattr(sim, "objects", ())):
             shape = self._shape(f"/World/Objects/object_{k}", obj)
             _set_pose(shape.GetPrim(), state.object_poses[k], frame)
+        if self._part_poses is not None:
+            for part, c, q in zip(self._parts, *self._part_poses(), strict=True):
+                _set_pose(part.GetPrim(), np.concatenate([c, q]), frame)
         kinematic = getattr(sim, "kinematic_poses", None)
-        if kinematic is not None:
+        if kinematic is not None and self._part_poses is None:
             for i, pose in enumerate(kinematic()):
                 shape = self._shape(f"/World/Gripper/pad_{i}", self.pad)
                 _set_pose(shape.GetPrim(), pose, frame)

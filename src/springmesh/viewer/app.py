@@ -297,7 +297,7 @@ class ViewerApp:
                 self.panel.rec_path.value = str(path)
             pads = self.grasp.spec.pad_half_size if self.grasp is not None else None
             rec = self.capture.start(
-                self.panel.rec_path.value, self.sim.time, name_only, self.sim, pads
+                self.panel.rec_path.value, self.sim.time, name_only, self.sim, pads, self.grasp
             )
             self.message(f"recording to {rec.path}")
         elif not on and self.capture.recording is not None:

@@ -107,11 +107,20 @@ class UsdRecording:
     capture to a .usd, .usda or .usdc name. Its frames are the simulation's state, not
     drawn images; one file holds one simulation's mesh, so a new simulation ends it."""
 
-    def __init__(self, path: str | os.PathLike, fps: float, sim: Simulation, pad_half_size=None):
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        fps: float,
+        sim: Simulation,
+        pad_half_size=None,
+        grasp: GraspRun | None = None,
+    ):
         from springmesh.io.usd import Recorder, check_usd_path
 
         self._path = check_usd_path(path, "record")
-        self.recorder = Recorder(sim, fps, pad_half_size)
+        parts = grasp.spec.table.visuals if grasp is not None else ()
+        poses = grasp.gripper.visual_poses if grasp is not None else None
+        self.recorder = Recorder(sim, fps, pad_half_size, parts, poses)
 
     @property
     def path(self) -> Path:
@@ -223,13 +232,15 @@ class Capture:
         name_only: bool = False,
         sim: Simulation | None = None,
         pad_half_size=None,
+        grasp: GraspRun | None = None,
     ) -> Recording | UsdRecording:
-        """Record to ``name``: an MP4, or with a USD suffix the run's state (needs ``sim``)."""
+        """Record to ``name``: an MP4, or with a USD suffix the run's state (needs ``sim``;
+        ``grasp``: its gripper model's finger meshes too)."""
         from springmesh.io.usd import USD_SUFFIXES
 
         path = self.path(name, name_only)
         if path.suffix.lower() in USD_SUFFIXES and sim is not None:
-            self.recording = UsdRecording(path, RECORD_FPS, sim, pad_half_size)
+            self.recording = UsdRecording(path, RECORD_FPS, sim, pad_half_size, grasp)
         else:
             self.recording = Recording(path, RECORD_FPS, time)
         return self.recording

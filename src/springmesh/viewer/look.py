@@ -11,7 +11,7 @@ import numpy as np
 from springmesh.engines import Simulation, State
 from springmesh.gripper import PAD_COLOR, PALM_COLOR, GraspRun
 from springmesh.gripper.models import Visual
-from springmesh.rotations import quat_multiply, rotation
+from springmesh.rotations import rotation
 from springmesh.scene import Box, RigidObject, Scene
 
 OBJECT_COLOR = (0.30, 0.45, 0.85)
@@ -66,12 +66,9 @@ def height_range(scene: Scene, grasp: GraspRun | None) -> tuple[float, float] | 
 
 
 def finger_poses(grasp: GraspRun) -> tuple[np.ndarray, np.ndarray]:
-    """World positions (V, 3) and quaternions (V, 4) of the gripper model's visual meshes:
-    the table's poses at the fingers' opening, carried by the hand."""
-    g = grasp.gripper
-    p, q = g.spec.table.visual_poses(g.opening)
-    world_q = quat_multiply(np.tile(g.quaternion, (len(q), 1)), q)
-    return g.position + rotation(g.quaternion).apply(p), world_q
+    """World positions (V, 3) and quaternions (V, 4) of the gripper model's visual meshes
+    (``Gripper.visual_poses``)."""
+    return grasp.gripper.visual_poses()
 
 
 # An offscreen frame draws every face in matplotlib (the browser's viewer takes the meshes
