@@ -12,6 +12,7 @@ import springmesh as sm
 from springmesh import engines, links, oracle
 from springmesh.engines.msd import PRECISE_OPTIONS
 from springmesh.engines.msd import solver as sv
+from springmesh.engines.msd import step as kernel
 from springmesh.engines.msd.simulation import link_runs
 from springmesh.errors import UnsupportedSceneError
 from springmesh.experiment import run_scene
@@ -470,3 +471,26 @@ def test_the_first_compilation_is_said_in_one_line(monkeypatch, capsys):
     assert capsys.readouterr().err == ""  # said once a process
     monkeypatch.undo()
     assert msd.kernels_ready() is True  # compiled in this process by now
+
+
+def test_steps_one_call_at_a_time_equal_one_call_of_many_and_survive_a_regrown_memory():
+    """step(1) goes through advance's compiled entry point after its first call (step.entry),
+    step(n) makes the n steps in one call: the same bytes. A body dropped in and the contacts'
+    memory growing replace the kernel's arguments: the entry is looked up again."""
+    top = sm.grid((6, 6), size=(3, 3))
+    mat = sm.Material(node_gravity=True, joint="configurable")
+    scene = Scene(top, mat, (Box(edge=1.2, mass=2.0),))
+    a, b = engines.build(scene, "msd"), engines.build(scene, "msd")
+    a.step(40)
+    for _ in range(40):
+        b.step(1)
+    for sim in (a, b):
+        sim.add_object(Box(edge=0.6, mass=1.0))  # new arrays: a new entry
+        sim._grow_memory(4 * len(sim._memory.keys))  # new memory: a new entry
+    a.step(30)
+    for _ in range(30):
+        b.step(1)
+    sa, sb = a.state(), b.state()
+    assert sa.node_positions.tobytes() == sb.node_positions.tobytes()
+    assert sa.object_poses.tobytes() == sb.object_poses.tobytes()
+    assert b._entry is not None and b._entry is not kernel.advance  # the compiled entry ran
