@@ -198,7 +198,7 @@ def test_frames_draw_the_models_fingers(app, gripper):
 
     from springmesh.viewer.capture import draw_frame, fitted_renderer
     from springmesh.viewer.config import Show
-    from springmesh.viewer.look import FRAME_FACES, finger_poses, finger_triangles
+    from springmesh.viewer.look import FRAME_FACES, finger_triangles
 
     app.start_grasp(gripper, 0.08)
     visuals = app.grasp.spec.table.visuals
@@ -210,7 +210,10 @@ def test_frames_draw_the_models_fingers(app, gripper):
     assert 0 < len(tri) <= max(FRAME_FACES * len(visuals), model_faces // 4)
     assert rgb.shape == (len(tri), 3)
     # every triangle near its mesh's pose (the hand spans some 0.25 m)
-    assert np.linalg.norm(tri.mean(axis=(0, 1)) - finger_poses(app.grasp)[0].mean(axis=0)) < 0.25
+    assert (
+        np.linalg.norm(tri.mean(axis=(0, 1)) - app.grasp.gripper.visual_poses()[0].mean(axis=0))
+        < 0.25
+    )
     r = fitted_renderer(app.sim, app.grasp, 320, 240)
     t0 = time.perf_counter()
     with_fingers = draw_frame(r, app.sim, app.grasp)

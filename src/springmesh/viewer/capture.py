@@ -41,12 +41,12 @@ def draw_frame(
     state = sim.state()
     scene = sim.scene
     # with the model's own fingers drawn, the pads and the palm are theirs to show
-    fingers, finger_rgb = finger_triangles(grasp) if grasp is not None else (None, None)
-    drawn = fingers is not None and len(fingers) > 0
-    centres, quats, halves, colors = boxes(sim, state, grasp, gripper=not drawn)
+    fingers, finger_rgb = np.zeros((0, 3, 3)), np.zeros((0, 3))
+    if grasp is not None and show.objects:
+        fingers, finger_rgb = finger_triangles(grasp)
+    centres, quats, halves, colors = boxes(sim, state, grasp, gripper=len(fingers) == 0)
     if not show.objects:
         centres, quats, halves, colors = (a[:0] for a in (centres, quats, halves, colors))
-        drawn = False
     caption = f"t = {state.time:5.2f} s"
     if grasp is not None:
         caption = f"{grasp.spec.name}  {caption}  {grasp.phase_name}"
@@ -59,8 +59,7 @@ def draw_frame(
             state.node_positions, top.triangles[intact],
             links=links if show.links else None, show_nodes=show.nodes,
             box_centres=centres, box_quats=quats, box_halves=halves, box_colors=colors,
-            solid_triangles=fingers if drawn else np.zeros((0, 3, 3)),
-            solid_colors=finger_rgb if drawn else np.zeros((0, 3)),
+            solid_triangles=fingers, solid_colors=finger_rgb,
             ground=scene.ground.height if scene.ground is not None else None,
             caption=caption, color_range=height_range(scene, grasp),
         )

@@ -65,12 +65,6 @@ def height_range(scene: Scene, grasp: GraspRun | None) -> tuple[float, float] | 
     return float(low), float(grasp.target[2] + grasp.lift)
 
 
-def finger_poses(grasp: GraspRun) -> tuple[np.ndarray, np.ndarray]:
-    """World positions (V, 3) and quaternions (V, 4) of the gripper model's visual meshes
-    (``Gripper.visual_poses``)."""
-    return grasp.gripper.visual_poses()
-
-
 # An offscreen frame draws every face in matplotlib (the browser's viewer takes the meshes
 # whole): each visual mesh is decimated toward this many faces there. Measured on a 640 x 480
 # frame: Robotiq 2F-85 15,774 -> 13,180 faces (its nine meshes are small), 0.24 s a frame;
@@ -109,7 +103,7 @@ def finger_triangles(
     if not visuals:
         return np.zeros((0, 3, 3)), np.zeros((0, 3))
     tris, colors = [], []
-    for v, c, q in zip(visuals, *finger_poses(grasp), strict=True):
+    for v, c, q in zip(visuals, *grasp.gripper.visual_poses(), strict=True):
         vert, faces = _frame_mesh(v, max_faces)
         tris.append(c + rotation(q).apply(vert)[faces])
         colors.append(np.tile(np.asarray(v.rgba[:3], float), (len(faces), 1)))

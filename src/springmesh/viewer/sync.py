@@ -19,7 +19,6 @@ from springmesh.viewer.look import (
     GRIPPER_COLORS,
     OBJECT_COLOR,
     boxes,
-    finger_poses,
     half_sizes,
     rgb8,
     view_points,
@@ -154,7 +153,7 @@ class SceneSync:
 
     def finger_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """World positions (V, 3) and quaternions (V, 4) of the model's visual meshes."""
-        return finger_poses(self.grasp)
+        return self.grasp.gripper.visual_poses()
 
     def set_visibility(self, show: Show) -> None:
         self.mesh.visible = show.mesh

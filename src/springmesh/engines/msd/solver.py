@@ -95,11 +95,9 @@ def njit(*args, refcounts: bool = True, **kwargs):
     return _njit(*args, **{**FLAGS, "pipeline_class": _NoAliasCompiler, **kwargs})
 
 
-def kernel(fn=None, **kwargs):
+def kernel(fn):
     """A kernel that allocates nothing: ``njit(refcounts=False)``."""
-    if fn is None:
-        return lambda f: njit(refcounts=False, **kwargs)(f)
-    return njit(refcounts=False, **kwargs)(fn)
+    return njit(refcounts=False)(fn)
 
 
 # The solve's work arrays, allocated when the simulation's sizes change rather than in every
