@@ -177,7 +177,7 @@ def write_mesh(
 
 
 def _part(stage, path: str, part) -> object:
-    """A rigid visual mesh (``part``: name, vertices, faces, rgba, in its own frame) as a
+    """A rigid visual mesh (``part``: vertices, faces, rgba, in its own frame) as a
     ``UsdGeom.Mesh`` with translate and orient ops, to animate."""
     Gf, _, _, UsdGeom, _, _, Vt = _pxr()
     mesh = UsdGeom.Mesh.Define(stage, path)
@@ -197,8 +197,8 @@ class Recorder:
     """A run as time samples: ``offer`` the simulation after each step; a frame is taken each
     1/fps seconds of simulated time (the first at once). ``write`` saves the file.
 
-    ``parts``: a gripper model's visual meshes (each with ``name``, ``vertices``, ``faces``,
-    ``rgba``), written once at /World/Gripper/model and posed at every frame by
+    ``parts``: a gripper model's visual meshes (each with ``vertices``, ``faces``, ``rgba``),
+    written once at /World/Gripper/model and posed at every frame by
     ``part_poses()`` (world positions (V, 3), quaternions (V, 4)); the pads' boxes are then
     left out, as the viewer leaves them out."""
 
