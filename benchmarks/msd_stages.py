@@ -4,8 +4,10 @@ the step's own arguments (where a step's time goes: docs/msd.md, "Fixed cost").
     .venv/bin/python benchmarks/msd_stages.py --cells 5 --joint spring
 
 The scene is ``springmesh bench --workload grids``'s: C x C cells on 20 x 20 m, Unity's
-joints, a 10 kg cube of edge 4 m, after 20 steps. Pin it to one core (``taskset -c 0``) to
-compare runs. The loops compile on the first run (a minute or two).
+joints, a 10 kg cube of edge 4 m, after 20 steps (``--paper --warmup 100``: the paper
+workload's; ``--cells 20 --size 10 --cube 2 1``: one scene of the batch workload). Pin it
+to one core (``taskset -c 0``) to compare runs. The loops compile on the first run (a
+minute or two).
 """
 
 from __future__ import annotations
@@ -46,9 +48,9 @@ def _hess_mul(n, a, p, out):
 
 
 @sv.kernel
-def _preconditioner(n, a):
+def _preconditioner(n, a, whole):
     for _ in range(n):
-        sv.preconditioner(a[4][0], a[4][1], a[7], a[8], a[9], a[2], a[12])
+        sv.preconditioner(a[4][0], a[4][1], a[7], a[8], a[9], a[2], a[12], whole)
 
 
 @sv.kernel
@@ -79,11 +81,19 @@ def main() -> None:
     p.add_argument("--cells", type=int, default=5)
     p.add_argument("--joint", choices=("spring", "configurable"), default="spring")
     p.add_argument("--repeats", type=int, default=2000)
+    p.add_argument("--warmup", type=int, default=20, help="steps before timing (paper: 100)")
+    p.add_argument("--size", type=float, default=20.0, help="the mesh's side [m] (batch: 10)")
+    p.add_argument("--cube", type=float, nargs=2, default=(4.0, 10.0), metavar=("EDGE", "MASS"),
+                   help="the cube's edge [m] and mass [kg] (batch: 2 1)")  # fmt: skip
+    p.add_argument(
+        "--paper", action="store_true", help="the paper workload's scene (SJ: rotation frozen)"
+    )
     a = p.parse_args()
-    top = grid((a.cells, a.cells), size=(20, 20))
-    mat = Material(joint=a.joint, spring_model="unity")
-    sim = engines.build(Scene(top, mat, (Box(edge=4, mass=10),)), "msd")
-    sim.step(20)
+    top = grid((a.cells, a.cells), size=(a.size, a.size))
+    extra = {"freeze_rotation": True} if a.paper and a.joint == "spring" else {}
+    mat = Material(joint=a.joint, spring_model="unity", **extra)
+    sim = engines.build(Scene(top, mat, (Box(edge=a.cube[0], mass=a.cube[1]),)), "msd")
+    sim.step(a.warmup)
     n = a.repeats
     d0 = sim.diagnostics.steps, sim.diagnostics.newton_iterations, sim.diagnostics.cg_iterations
     t0 = time.perf_counter()
@@ -111,7 +121,8 @@ def main() -> None:
     timed("evaluate with blocks", _evaluate, True, args, grad)
     timed("evaluate", _evaluate, False, args, grad)
     timed("Hessian product", _hess_mul, args, p_, out)
-    timed("preconditioner set-up", _preconditioner, args)
+    timed("preconditioner set-up", _preconditioner, args, True)
+    timed("  at the contacts' nodes", _preconditioner, args, False)
     timed("precondition", _precondition, args, p_, out)
 
 

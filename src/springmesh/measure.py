@@ -38,9 +38,16 @@ def link_elongation(
     return np.linalg.norm(link_vectors(links, positions), axis=1) - rest_length
 
 
-def max_speed(velocities: np.ndarray) -> float:
-    v = np.asarray(velocities)
-    return float(np.sqrt((v * v).sum(axis=1).max())) if len(v) else 0.0
+def max_speed(velocities: np.ndarray, skip: np.ndarray | None = None) -> float:
+    """The largest |v| of (N, 3) velocities, the rows where ``skip`` is True left out (NaN
+    if any is NaN). einsum: (v * v).sum(axis=1) took 52 us on 2,601 nodes, this 22 us."""
+    v = np.asarray(velocities, float)
+    if not len(v):
+        return 0.0
+    s2 = np.einsum("ij,ij->i", v, v)
+    if skip is not None:
+        s2 = s2[~skip]
+    return float(np.sqrt(s2.max())) if len(s2) else 0.0
 
 
 def centre_line_profile(

@@ -56,8 +56,12 @@ def check_state(sim: Simulation, explode_speed: float = 1e3) -> float:
     """Largest free-node or object speed of ``sim``; raises SimulationError on NaN or on a
     speed above ``explode_speed``."""
     s = sim.state()
-    vel = np.concatenate([s.node_velocities[~s.node_pinned], s.object_velocities[:, :3]])
-    speed = measure.max_speed(vel)
+    speed = float(  # np.max keeps a NaN (Python's max may drop it)
+        np.max([
+            measure.max_speed(s.node_velocities, s.node_pinned),
+            measure.max_speed(s.object_velocities[:, :3]),
+        ])
+    )  # fmt: skip
     if not (np.isfinite(s.node_positions).all() and math.isfinite(speed)) or (
         speed > explode_speed
     ):

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import springmesh as sm
@@ -71,6 +73,63 @@ def check_derivatives(args) -> None:
     assert p @ hp > 0
 
 
+def test_the_gradient_pass_counts_the_springs_whose_law_switched_since_their_blocks():
+    """Unity's dead band: a spring resting in it when its block was made and stretched past
+    it at the next iterate is counted (the solver then makes Newton's blocks anew there); one
+    that stays in the band, or an axial spring's, is not."""
+    top = sm.grid((2, 2), size=(2, 2))
+    for model, tolerance, want in (("unity", 0.05, 1), ("axial", 0.0, 0)):
+        mat = sm.Material(spring_model=model, tolerance=tolerance, fixed="none")
+        sim = engines.build(Scene(top, mat, gravity=0.0), "msd")
+        u, u0, free, _, nodes, springs, joints, bodies, contacts, work, *_ = captured_step(sim)
+        g = np.zeros(len(u))
+        rest = np.zeros(len(u))
+        sv.evaluate(rest, u0, nodes, springs, joints, bodies, contacts, work, g, True)
+        assert work.switched[0] == 0
+        sv.evaluate(rest, u0, nodes, springs, joints, bodies, contacts, work, g, False)
+        assert work.switched[0] == 0  # nothing moved: nothing switched
+        a, b = springs[0], springs[1]
+        real = np.flatnonzero(springs[5] > 0)  # a slot that holds a link
+        n = top.n_nodes
+        pull = rest.copy()  # node b of one spring moved along the spring, 10 cm in a step
+        li = real[0]
+        axis = sim.state().node_positions[b[li]] - sim.state().node_positions[a[li]]
+        axis /= np.linalg.norm(axis)
+        h = nodes[0]
+        for d in range(3):
+            pull[d * n + b[li]] = 0.1 / h * axis[d]
+        sv.evaluate(pull, u0, nodes, springs, joints, bodies, contacts, work, g, False)
+        assert work.switched[0] >= want
+        if want == 0:
+            assert work.switched[0] == 0
+        inside = rest.copy()  # 1 mm: still in a 5 cm band
+        for d in range(3):
+            inside[d * n + b[li]] = 0.001 / h * axis[d]
+        sv.evaluate(inside, u0, nodes, springs, joints, bodies, contacts, work, g, False)
+        assert work.switched[0] == 0
+
+
+def test_the_gradient_pass_counts_the_joints_whose_soft_limit_switched_since_their_blocks():
+    """A Configurable Joint's Hessian changes within a step only where an axis crosses its
+    soft limit (the solver then makes its blocks anew, and otherwise never does): a node
+    pulled 10 cm past a 5 cm limit is counted, one moved 1 mm is not."""
+    top = sm.grid((2, 2), size=(2, 2))
+    mat = sm.Material(joint="configurable", linear_limit=0.05, fixed="none")
+    sim = engines.build(Scene(top, mat, gravity=0.0), "msd")
+    u, u0, free, _, nodes, springs, joints, bodies, contacts, work, *_ = captured_step(sim)
+    assert len(springs[0]) == 0 and len(joints[0]) > 0
+    g, rest = np.zeros(len(u)), np.zeros(len(u))
+    sv.evaluate(rest, u0, nodes, springs, joints, bodies, contacts, work, g, True)
+    assert work.switched[0] == 0 and not work.limit_acts.any()  # at rest: none beyond
+    h = nodes[0]
+    child = joints[0][np.flatnonzero(joints[3] > 0)[0]]  # a slot that holds a joint
+    for dx, want in ((0.1, True), (0.001, False)):
+        moved = rest.copy()
+        moved[child] = dx / h  # x of the joint's child node, dx in one step
+        sv.evaluate(moved, u0, nodes, springs, joints, bodies, contacts, work, g, False)
+        assert (work.switched[0] > 0) == want, (dx, work.switched[0])
+
+
 @pytest.mark.parametrize(
     "material",
     [dict(joint="spring", spring_model="unity"), dict(joint="configurable")],
@@ -88,9 +147,9 @@ def test_preconditioner_blocks_are_the_hessians_diagonal_blocks(material):
     sv.evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
     n, n_rot = top.n_nodes, nodes[1]
     buf = sv.scratch(len(u), n, n_rot, len(bodies[0]), len(contacts[0]))
-    sv.preconditioner(nodes[0], n_rot, bodies, contacts, work, free, buf)
+    sv.preconditioner(nodes[0], n_rot, bodies, contacts, work, free, buf, True)
     node_inv, body_inv, coupled = buf.node_inv, buf.body_inv, buf.coupled_inv
-    pressed = np.abs(work[8]).sum(axis=1) > 0  # contacts that push (their blocks)
+    pressed = np.abs(work.contact_s).sum(axis=1) > 0  # contacts that push (their blocks)
     touching = contacts[0][(contacts[0] >= 0) & pressed]
     assert len(touching) and n_rot == (n if mat.joint == "configurable" else 0)
     loose = np.flatnonzero(~sim.scene.fixed)[0]  # free, and away from the box
@@ -104,6 +163,41 @@ def test_preconditioner_blocks_are_the_hessians_diagonal_blocks(material):
             sv.precondition(e, z, n, n_rot, node_inv, body_inv, coupled)
             block[:, c], inverse[:, c] = out[dofs], z[dofs]
         np.testing.assert_allclose(inverse @ block, np.eye(len(dofs)), atol=1e-9)
+
+
+@pytest.mark.parametrize("case", ["spring", "configurable", "surface"])
+def test_the_preconditioner_at_the_contacts_nodes_alone_is_the_whole_ones(case):
+    """Between two block refreshes only the contacts' nodes (and the bodies) change their
+    blocks: the set-up of those alone gives the bits of the whole set-up, at an iterate whose
+    contacts pushed differently."""
+    options = {}
+    if case == "surface":
+        scene = between_nodes_scene(Box(edge=0.3, mass=1.0, position=(0.5, 0.5, 0.2)))
+        options = {"surface_contact": True}
+    else:
+        mat = sm.Material(node_gravity=True, joint=case, spring_model="unity")
+        scene = Scene(sm.grid((6, 6), size=(3, 3)), mat, (Box(edge=1.2, mass=2.0),))
+    sim = engines.build(scene, "msd", options)
+    sim.step(60)
+    u, u0, free, _, nodes, springs, joints, bodies, contacts, work, *_ = captured_step(sim)
+    assert len(contacts[0]) > 0
+    if case == "surface":
+        assert (contacts[0] == sv.TRIANGLE).any()
+    grad = np.zeros(len(u))
+    sv.evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
+    n, n_rot = scene.topology.n_nodes, nodes[1]
+    sizes = len(u), n, n_rot, len(bodies[0]), len(contacts[0])
+    part, whole = sv.scratch(*sizes), sv.scratch(*sizes)
+    sv.preconditioner(nodes[0], n_rot, bodies, contacts, work, free, part, True)
+    before = work.contact_s.copy()
+    pressed = u.copy()
+    pressed[2 * n : 3 * n] -= 0.5  # the nodes 5 mm a step further down: the contacts change
+    sv.evaluate(pressed, u0, nodes, springs, joints, bodies, contacts, work, grad, False)
+    assert not np.array_equal(before, work.contact_s)
+    sv.preconditioner(nodes[0], n_rot, bodies, contacts, work, free, part, False)
+    sv.preconditioner(nodes[0], n_rot, bodies, contacts, work, free, whole, True)
+    for name in ("node_inv", "coupled_inv", "body_inv"):
+        assert np.array_equal(getattr(part, name), getattr(whole, name)), name
 
 
 def between_nodes_scene(obj, **material) -> Scene:
@@ -494,3 +588,18 @@ def test_steps_one_call_at_a_time_equal_one_call_of_many_and_survive_a_regrown_m
     assert sa.node_positions.tobytes() == sb.node_positions.tobytes()
     assert sa.object_poses.tobytes() == sb.object_poses.tobytes()
     assert b._entry is not None and b._entry is not kernel.advance  # the compiled entry ran
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    values=st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=0, max_size=40),
+    cut=st.integers(0, 40),
+)
+def test_the_kernels_reductions_are_numpys(values, cut):
+    """max_abs (eight lanes, any order: the same bits), dot and lane_sum against numpy, over
+    the first n entries (n not a multiple of eight included)."""
+    a = np.array(values, dtype=float)
+    n = min(cut, len(a))
+    assert sv.max_abs(a, n) == (np.abs(a[:n]).max() if n else 0.0)
+    np.testing.assert_allclose(sv.lane_sum(a, n), a[:n].sum(), atol=1e-9 * (1 + np.abs(a).sum()))
+    np.testing.assert_allclose(sv.dot(a, a), a @ a, rtol=1e-12)

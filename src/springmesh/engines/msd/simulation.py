@@ -282,15 +282,23 @@ class MsdSimulation:
         self._last_change = np.zeros(0)  # u - u0 of the last step
         # Per-step work arrays of the link passes (their sizes are the mesh's).
         nt = nj if n_rot else 0
-        self._work = (
-            (np.zeros((3, ns)), np.zeros(ns), np.zeros((6, ns)), np.zeros((3, nj)),
-             np.zeros((6, nj)), np.zeros(nj), np.zeros((6, n)), np.zeros((n_rot, 6))),
-            # scratch of the link passes: a force per link, and per joint two more where
-            # nodes turn
-            (np.zeros((3, max(ns, nj))), np.zeros((3, nt)), np.zeros((3, nt))),
-            np.zeros((n_rot, 3, 3)),
-            np.zeros(max(n, ns, nj)),  # an energy per node or link, summed in a fixed order
-        )  # fmt: skip
+        self._work = kernel.Work(
+            damp_n=np.zeros((3, ns)),
+            damp_c=np.zeros(ns),
+            spring_h=np.zeros((6, ns)),
+            rho=np.zeros((3, nj)),
+            joint_h=np.zeros((6, nj)),
+            joint_ht=np.zeros(nj),
+            diag=np.zeros((6, n)),
+            diag_r=np.zeros((n_rot, 6)),
+            diag_x=np.zeros((n_rot, 3, 3)),
+            # a force per link, and per joint two more where nodes turn
+            link_scratch=(np.zeros((3, max(ns, nj))), np.zeros((3, nt)), np.zeros((3, nt))),
+            energy=np.zeros(max(n, ns, nj)),  # one per node or link, summed in a fixed order
+            acts=np.zeros(ns),  # each spring acting (1) or in its dead band (0) at its block
+            limit_acts=np.zeros(nj),  # each joint's axes beyond its soft limit there, as bits
+            switched=np.zeros(1),  # how many links' laws switched since (solver.evaluate)
+        )
         self._args: tuple | None = None  # the kernel's arguments (see _kernel_args)
         self._entry: Callable[..., int] | None = None  # advance, compiled for self._args
 

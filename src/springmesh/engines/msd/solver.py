@@ -100,6 +100,34 @@ def kernel(fn):
     return njit(refcounts=False)(fn)
 
 
+# The link passes' arrays of one step, as the solver reads them (step._arguments makes it from
+# step.Work and the step's contact arrays): the links' blocks made by the first pass
+# (``evaluate(first=True)``, or anew where solve_step says), the nodes' diagonal blocks, the
+# contacts' blocks and forces at the iterate, scratch and the record of which laws acted.
+StepWork = namedtuple(
+    "StepWork",
+    [
+        # springs (m): the damper's direction (3, m) and coefficient, the block (6, m)
+        "damp_n", "damp_c", "spring_h",
+        # joints: the parent's anchor rho = R_b d0 (3, j), the block (6, j), the angular h^2 k_s
+        # + h c_s (j,)
+        "rho", "joint_h", "joint_ht",
+        # the nodes' diagonal blocks (6, n), a rotating node's rotation block (n_rot, 6) and its
+        # translation-rotation block (n_rot, 3, 3)
+        "diag", "diag_r", "diag_x",
+        # the contacts' blocks (C, 6) and forces (C, 3) at the iterate
+        "contact_s", "contact_f",
+        # three (3, m) scratch arrays of a link pass; an energy per node or link (summed by
+        # lane_sum in a fixed order)
+        "link_scratch", "energy",
+        # each spring acting (1) or in its dead band (0) where its block was made (m,); each
+        # joint's axes beyond its soft limit there, as bits (j,); how many links' laws
+        # switched since, at the last iterate evaluated (1,)
+        "acts", "limit_acts", "switched",
+    ],
+)  # fmt: skip
+
+
 # The solve's work arrays, allocated when the simulation's sizes change rather than in every
 # step (so that the kernels allocate nothing and run without reference counts: ``kernel``).
 Scratch = namedtuple(
@@ -196,6 +224,40 @@ def _sym3_inverse(a, b, c, d, e, f):
     )  # fmt: skip
 
 
+@njit(inline="always")
+def _coupled_inverse_1(i, n, diag, diag_r, cross, free, a_inv, coupled, w, sym):
+    """_coupled_inverse for node i alone."""
+    if not (free[i] and free[3 * n + i]):
+        for e in range(6):
+            a_inv[e, i] = 0.0
+        for e in range(15):
+            coupled[e, i] = 0.0
+        return
+    ai = _sym3_inverse(diag[0, i], diag[1, i], diag[2, i], diag[3, i], diag[4, i], diag[5, i])
+    for e in range(6):
+        a_inv[e, i] = ai[e]
+    # W = A^-1 X, column by column
+    for q in range(3):
+        x0, x1, x2 = cross[i, 0, q], cross[i, 1, q], cross[i, 2, q]
+        w[0, q] = ai[0] * x0 + ai[1] * x1 + ai[2] * x2
+        w[1, q] = ai[1] * x0 + ai[3] * x1 + ai[4] * x2
+        w[2, q] = ai[2] * x0 + ai[4] * x1 + ai[5] * x2
+    for p in range(3):
+        for q in range(3):
+            coupled[3 * p + q, i] = w[p, q]
+    # S = C - X^T W (symmetric), its inverse
+    e = 0
+    for p in range(3):
+        for q in range(p, 3):
+            sym[e] = diag_r[i, e] - (
+                cross[i, 0, p] * w[0, q] + cross[i, 1, p] * w[1, q] + cross[i, 2, p] * w[2, q]
+            )
+            e += 1
+    si = _sym3_inverse(sym[0], sym[1], sym[2], sym[3], sym[4], sym[5])
+    for e in range(6):
+        coupled[9 + e, i] = si[e]
+
+
 @kernel
 def _coupled_inverse(diag, diag_r, cross, free, a_inv, coupled, w, sym):
     """A rotating node's 6x6 block [[A, X], [X^T, C]] (translation A = diag[:, i], rotation
@@ -204,35 +266,7 @@ def _coupled_inverse(diag, diag_r, cross, free, a_inv, coupled, w, sym):
     node's are zero."""
     n = diag.shape[1]
     for i in range(n):
-        if not (free[i] and free[3 * n + i]):
-            for e in range(6):
-                a_inv[e, i] = 0.0
-            for e in range(15):
-                coupled[e, i] = 0.0
-            continue
-        ai = _sym3_inverse(diag[0, i], diag[1, i], diag[2, i], diag[3, i], diag[4, i], diag[5, i])
-        for e in range(6):
-            a_inv[e, i] = ai[e]
-        # W = A^-1 X, column by column
-        for q in range(3):
-            x0, x1, x2 = cross[i, 0, q], cross[i, 1, q], cross[i, 2, q]
-            w[0, q] = ai[0] * x0 + ai[1] * x1 + ai[2] * x2
-            w[1, q] = ai[1] * x0 + ai[3] * x1 + ai[4] * x2
-            w[2, q] = ai[2] * x0 + ai[4] * x1 + ai[5] * x2
-        for p in range(3):
-            for q in range(3):
-                coupled[3 * p + q, i] = w[p, q]
-        # S = C - X^T W (symmetric), its inverse
-        e = 0
-        for p in range(3):
-            for q in range(p, 3):
-                sym[e] = diag_r[i, e] - (
-                    cross[i, 0, p] * w[0, q] + cross[i, 1, p] * w[1, q] + cross[i, 2, p] * w[2, q]
-                )
-                e += 1
-        si = _sym3_inverse(sym[0], sym[1], sym[2], sym[3], sym[4], sym[5])
-        for e in range(6):
-            coupled[9 + e, i] = si[e]
+        _coupled_inverse_1(i, n, diag, diag_r, cross, free, a_inv, coupled, w, sym)
 
 
 # -- rotation matrices R[i] (one per node or body) on vectors -------------------------------
@@ -472,13 +506,19 @@ def _add_body_block(block, b, arm, ci, S, scale):
 # Run r: links l0 .. l0 + L - 1, child nodes a0 + i, parent nodes b0 + i (runs: (R, 4) uint64,
 # unsigned so that the compiled indexing needs no negative-index wrap-around and vectorises).
 @njit(inline="always")
-def _spring_run(U, X, off, lo, hi, k, c, damp_n, damp_c, spring_h, W, E, h, l0, L, a0, b0, first):
+def _spring_run(
+    U, X, off, lo, hi, k, c, damp_n, damp_c, spring_h, acts, W, E, h, l0, L, a0, b0, first
+):
     """The run's springs (links.range_spring_1 on w = x_b - x_a - offset at the end of the
     step) and dampers (links.axial_damper_1 along w at the start of the step, while the
     spring acts): each link's energy into E (m,), and h times its force on b into W (3, m);
     ``first``: also the damper's direction and coefficient and the Hessian blocks h^2 K + h C
-    into spring_h. (The energies are summed after, in a fixed order: lane_sum.)"""
+    into spring_h, and into acts whether each spring acts at this u (1.0) or rests in its
+    dead band (0.0). Returns how many springs' acts differ from what their blocks were made
+    with (0 when ``first``): where a spring's law switched since. (The energies are summed
+    after, in a fixed order: lane_sum.)"""
     hh = h * h
+    switched = 0
     if first:
         for i in range(L):
             li, a, b = l0 + i, a0 + i, b0 + i
@@ -491,8 +531,11 @@ def _spring_run(U, X, off, lo, hi, k, c, damp_n, damp_c, spring_h, W, E, h, l0, 
             cd = c[li] if spring_acts_1(length, lo[li], hi[li]) else 0.0
             damp_n[0, li], damp_n[1, li], damp_n[2, li], damp_c[li] = nx, ny, nz, cd
             rx, ry, rz = U[0, b] - U[0, a], U[1, b] - U[1, a], U[2, b] - U[2, a]
-            sp = range_spring_1(w0x + h * rx, w0y + h * ry, w0z + h * rz, lo[li], hi[li], k[li])
+            wx, wy, wz = w0x + h * rx, w0y + h * ry, w0z + h * rz
+            sp = range_spring_1(wx, wy, wz, lo[li], hi[li], k[li])
             dm = axial_damper_1(w0x, w0y, w0z, 0.0, 0.0, 0.0, cd)
+            on = spring_acts_1(math.sqrt(wx * wx + wy * wy + wz * wz), lo[li], hi[li])
+            acts[li] = 1.0 if on else 0.0
             # (written out: a tuple indexed in a loop is kept in memory, and the loop scalar)
             spring_h[0, li] = hh * sp[4] + h * dm[3]
             spring_h[1, li] = hh * sp[5] + h * dm[4]
@@ -510,12 +553,12 @@ def _spring_run(U, X, off, lo, hi, k, c, damp_n, damp_c, spring_h, W, E, h, l0, 
         for i in range(L):
             li, a, b = l0 + i, a0 + i, b0 + i
             rx, ry, rz = U[0, b] - U[0, a], U[1, b] - U[1, a], U[2, b] - U[2, a]
-            sp = range_spring_1(
-                X[0, b] - X[0, a] - off[0, li] + h * rx,
-                X[1, b] - X[1, a] - off[1, li] + h * ry,
-                X[2, b] - X[2, a] - off[2, li] + h * rz,
-                lo[li], hi[li], k[li],
-            )  # fmt: skip
+            wx = X[0, b] - X[0, a] - off[0, li] + h * rx
+            wy = X[1, b] - X[1, a] - off[1, li] + h * ry
+            wz = X[2, b] - X[2, a] - off[2, li] + h * rz
+            sp = range_spring_1(wx, wy, wz, lo[li], hi[li], k[li])
+            on = spring_acts_1(math.sqrt(wx * wx + wy * wy + wz * wz), lo[li], hi[li])
+            switched += (1.0 if on else 0.0) != acts[li]
             nx, ny, nz = damp_n[0, li], damp_n[1, li], damp_n[2, li]
             rate = nx * rx + ny * ry + nz * rz
             along = damp_c[li] * rate
@@ -523,6 +566,7 @@ def _spring_run(U, X, off, lo, hi, k, c, damp_n, damp_c, spring_h, W, E, h, l0, 
             W[0, li] = h * (sp[1] + along * nx)
             W[1, li] = h * (sp[2] + along * ny)
             W[2, li] = h * (sp[3] + along * nz)
+    return switched
 
 
 @njit(inline="always")
@@ -602,6 +646,13 @@ def _joint_force(dr, lm, qx, qy, qz, c, cl, h):
     return energy, dr[1] + lm[1] + cx * qx, dr[2] + lm[2] + cy * qy, dr[3] + lm[3] + cz * qz
 
 
+@njit(inline="always")
+def _limit_bits(lm, kl, cl):
+    """The axes beyond a joint's soft limit (links.soft_limit_1's ``lm``) as bits, where the
+    limit has a spring or a damper (a padding slot's has neither: it never changes a block)."""
+    return (lm[4] + 2.0 * lm[5] + 4.0 * lm[6]) if kl + cl > 0.0 else 0.0
+
+
 @kernel
 def joint_blocks(u, x0, R, n_rot, joints, work, h):
     """The joints' Hessian blocks at u (a step's first pass): rho = R_b d0, the world block
@@ -611,9 +662,8 @@ def joint_blocks(u, x0, R, n_rot, joints, work, h):
     ``evaluate`` with a branch per link it ran 2.5x slower.)"""
     d0, jk, jc, ks, cs, limit, kl, cl = joints[2:10]
     jruns = joints[11]
-    rho, joint_h, joint_ht, diag, diag_r, diag_x = (
-        work[3], work[4], work[5], work[6], work[7], work[11]
-    )  # fmt: skip
+    rho, joint_h, joint_ht = work.rho, work.joint_h, work.joint_ht
+    diag, diag_r, diag_x, limit_acts = work.diag, work.diag_r, work.diag_x, work.limit_acts
     n = x0.shape[1]
     U, Ur = nodes_view(u, n), rotations_view(u, n, n_rot)
     hh = h * h
@@ -627,6 +677,7 @@ def joint_blocks(u, x0, R, n_rot, joints, work, h):
                 li, a, b = l0 + i, a0 + i, b0 + i
                 lx, ly, lz, _, _, _ = _joint_error(U, Ur, x0, R, rho, h, li, a, b, True)
                 lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
+                limit_acts[li] = _limit_bits(lm, kl[li], cl[li])
                 base, extra = hh * jk[li] + h * jc[li], hh * kl[li] + h * cl[li]
                 s0, s1, s2 = base + extra * lm[4], base + extra * lm[5], base + extra * lm[6]
                 # R diag(s) R^T, written out (a loop over its entries kept this loop scalar)
@@ -656,6 +707,7 @@ def joint_blocks(u, x0, R, n_rot, joints, work, h):
                 rho[0, li], rho[1, li], rho[2, li] = d0[0, li], d0[1, li], d0[2, li]
                 lx, ly, lz, _, _, _ = _joint_error(U, Ur, x0, R, rho, h, li, a, b, False)
                 lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
+                limit_acts[li] = _limit_bits(lm, kl[li], cl[li])
                 base, extra = hh * jk[li] + h * jc[li], hh * kl[li] + h * cl[li]
                 joint_h[0, li], joint_h[1, li], joint_h[2, li] = base + extra * lm[4], 0.0, 0.0
                 joint_h[3, li], joint_h[4, li] = base + extra * lm[5], 0.0
@@ -677,16 +729,16 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
       bodies   = (mass (K, 6, 6), force (K, 6))
       contacts = (node, body_a, arm_a, body_b, arm_b, normal, gap, kappa, mu, slip0, lambda,
                   tri, bary): node TRIANGLE puts side A on triangle tri at weights bary
-      work     = (damp_n (3, m), damp_c, spring_h (6, m), rho, joint_h, joint_ht,
-                  diag (6, n), diag_r, contact_s, contact_f, link_w (three (3, m) scratch),
-                  diag_x (n_rot, 3, 3): a rotating node's translation-rotation block,
-                  E (max(n, m)): an energy per node or link, summed by lane_sum)
+      work     = StepWork (the links' blocks, the nodes' diagonal blocks, the contacts'
+                  blocks and forces, scratch, which laws acted: see its fields)
     """
     h, n_rot, m, drag, inertia, angular_drag, x0, force, R = nodes
-    damp_n, damp_c, spring_h, rho = work[:4]
-    diag, diag_r, contact_s, contact_f, diag_x = work[6], work[7], work[8], work[9], work[11]
-    link_w, link_t, link_g = work[10]
-    E = work[12]  # a term's energy each: summed by lane_sum, in an order of the source's
+    damp_n, damp_c, spring_h, rho = work.damp_n, work.damp_c, work.spring_h, work.rho
+    diag, diag_r, diag_x = work.diag, work.diag_r, work.diag_x
+    contact_s, contact_f = work.contact_s, work.contact_f
+    link_w, link_t, link_g = work.link_scratch
+    E = work.energy  # a term's energy each: summed by lane_sum, in an order of the source's
+    acts, switched, limit_acts = work.acts, work.switched, work.limit_acts
     n = x0.shape[1]
     rot_off = 3 * n
     body_off = 3 * n + 3 * n_rot
@@ -733,11 +785,12 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
     # Spring Joints, run by run.
     U, G = nodes_view(u, n), nodes_view(grad, n)
     off, lo, hi, k, c, runs = springs[2], springs[3], springs[4], springs[5], springs[6], springs[7]
+    count = 0
     for r in range(runs.shape[0]):
         l0, L, a0, b0 = runs[r, 0], runs[r, 1], runs[r, 2], runs[r, 3]
-        _spring_run(
-            U, x0, off, lo, hi, k, c, damp_n, damp_c, spring_h, link_w, E, h, l0, L, a0, b0,
-            first,
+        count += _spring_run(
+            U, x0, off, lo, hi, k, c, damp_n, damp_c, spring_h, acts, link_w, E, h, l0, L, a0,
+            b0, first,
         )  # fmt: skip
         _scatter_run(G, link_w, l0, L, a0, b0, 3)
         if first:
@@ -760,6 +813,7 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                 lx, ly, lz, qx, qy, qz = _joint_error(U, Ur, x0, R, rho, h, li, a, b, True)
                 dr = drive_1(lx, ly, lz, jk[li])  # the linear drive: 1/2 k |e|^2
                 lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
+                count += _limit_bits(lm, kl[li], cl[li]) != limit_acts[li]
                 en, fx, fy, fz = _joint_force(dr, lm, qx, qy, qz, jc[li], cl[li], h)
                 gx, gy, gz = turn_c(R, b, h * fx, h * fy, h * fz)  # back to the world: R f
                 px, py, pz = rho[0, li], rho[1, li], rho[2, li]
@@ -788,11 +842,13 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                 lx, ly, lz, qx, qy, qz = _joint_error(U, Ur, x0, R, rho, h, li, a, b, False)
                 dr = drive_1(lx, ly, lz, jk[li])  # the linear drive: 1/2 k |e|^2
                 lm = soft_limit_1(lx, ly, lz, limit[li], kl[li])
+                count += _limit_bits(lm, kl[li], cl[li]) != limit_acts[li]
                 en, fx, fy, fz = _joint_force(dr, lm, qx, qy, qz, jc[li], cl[li], h)
                 E[li] = en
                 link_w[0, li], link_w[1, li], link_w[2, li] = -h * fx, -h * fy, -h * fz
             _scatter_run(G, link_w, l0, L, a0, b0, 3)
     energy += lane_sum(E, joints[0].shape[0])
+    switched[0] = count
 
     # Contacts: point contacts, then triangle contacts.
     c_node, c_body_a, c_arm_a, c_body_b, c_arm_b, c_normal, c_gap, c_kappa, c_mu = contacts[:9]
@@ -828,9 +884,9 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work):
     """out = H p, for the blocks that ``evaluate`` left in ``work`` (a fixed unknown's entry
     is whatever it is: the preconditioner's zero there keeps it out of every solve)."""
     h, n_rot, m, drag, inertia, angular_drag, x0 = nodes[:7]
-    rho, joint_h, joint_ht = work[3], work[4], work[5]
-    contact_s, spring_h = work[8], work[2]
-    link_w, link_t, link_g = work[10]
+    rho, joint_h, joint_ht = work.rho, work.joint_h, work.joint_ht
+    contact_s, spring_h = work.contact_s, work.spring_h
+    link_w, link_t, link_g = work.link_scratch
     n = x0.shape[1]
     rot_off = 3 * n
     body_off = 3 * n + 3 * n_rot
@@ -920,18 +976,24 @@ def hess_mul(p, out, nodes, springs, joints, bodies, contacts, work):
         )  # fmt: skip
 
 
+@njit(inline="always")
+def _sym_inverse_column(S, out, i):
+    """Inverse of the symmetric 3x3 block in column i of S (6, n), into out[:, i]."""
+    a, b, c, d, e, f = S[0, i], S[1, i], S[2, i], S[3, i], S[4, i], S[5, i]
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    det = a * c00 + b * c01 + c * c02
+    inv = 1.0 / det if det != 0.0 else 0.0
+    out[0, i], out[1, i], out[2, i] = c00 * inv, c01 * inv, c02 * inv
+    out[3, i] = (a * f - c * c) * inv
+    out[4, i] = (b * c - a * e) * inv
+    out[5, i] = (a * d - b * b) * inv
+
+
 @kernel
 def _sym_inverse_columns(S, out):
     """Inverse of each symmetric 3x3 block, stored as the columns of S (6, n), into ``out``."""
     for i in range(S.shape[1]):
-        a, b, c, d, e, f = S[0, i], S[1, i], S[2, i], S[3, i], S[4, i], S[5, i]
-        c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
-        det = a * c00 + b * c01 + c * c02
-        inv = 1.0 / det if det != 0.0 else 0.0
-        out[0, i], out[1, i], out[2, i] = c00 * inv, c01 * inv, c02 * inv
-        out[3, i] = (a * f - c * c) * inv
-        out[4, i] = (b * c - a * e) * inv
-        out[5, i] = (a * d - b * b) * inv
+        _sym_inverse_column(S, out, i)
 
 
 @kernel
@@ -963,18 +1025,58 @@ def _invert_block(blocks, b, out):
                     out[b, r, j] -= f * out[b, c, j]
 
 
+@njit(inline="always")
+def _contact_nodes(contacts, ci):
+    """The nodes whose diagonal blocks contact ci adds to: (count, node, node, node)."""
+    i = contacts[0][ci]
+    if i >= 0:
+        return 1, i, -1, -1
+    if i == TRIANGLE:
+        tri = contacts[11]
+        return 3, tri[ci, 0], tri[ci, 1], tri[ci, 2]
+    return 0, -1, -1, -1
+
+
 @kernel
-def preconditioner(h, n_rot, bodies, contacts, work, free, buf):
+def preconditioner(h, n_rot, bodies, contacts, work, free, buf, whole):
     """Inverses of the Hessian's diagonal blocks, into ``buf`` (a Scratch): 3x3 per node
     (node_inv), or where nodes rotate 6x6 per node, its translation and rotation together
     (node_inv and coupled_inv, see _coupled_inverse); 6x6 per body (body_inv). Zero for the
-    fixed unknowns: no solve moves them."""
-    diag, diag_r, contact_s = work[6], work[7], work[8]
+    fixed unknowns: no solve moves them.
+
+    ``whole``: every node's. Otherwise only the nodes of the step's contacts (and the
+    bodies): the others' blocks are the links' alone, unchanged since the last whole set-up
+    as long as the links' blocks are (solve_step keeps to that). The same bits either way; on
+    the paper's CJ mesh 93 us for every node against 13 for the ~170 under the cube."""
+    diag, diag_r, contact_s = work.diag, work.diag_r, work.contact_s
+    diag_x = work.diag_x
     n = diag.shape[1]
     scratch, node_inv, body_inv, coupled_inv = buf.diag, buf.node_inv, buf.body_inv, buf.coupled_inv
-    for e in range(6):
-        for i in range(n):
-            scratch[e, i] = diag[e, i]
+    rot_blocks, cross = buf.rot_blocks, buf.cross
+    n_contacts = contacts[0].shape[0]
+    if whole:
+        for e in range(6):
+            for i in range(n):
+                scratch[e, i] = diag[e, i]
+        for i in range(n_rot):
+            for e in range(6):
+                rot_blocks[i, e] = diag_r[i, e]
+            for p in range(3):
+                for q in range(3):
+                    cross[i, p, q] = diag_x[i, p, q]
+    else:  # the contacts' nodes back to their links' blocks
+        for ci in range(n_contacts):
+            k, i0, i1, i2 = _contact_nodes(contacts, ci)
+            for t in range(k):
+                i = i0 if t == 0 else (i1 if t == 1 else i2)
+                for e in range(6):
+                    scratch[e, i] = diag[e, i]
+                if n_rot > 0:
+                    for e in range(6):
+                        rot_blocks[i, e] = diag_r[i, e]
+                    for p in range(3):
+                        for q in range(3):
+                            cross[i, p, q] = diag_x[i, p, q]
     body_off = 3 * n + 3 * n_rot
     hh = h * h
     blocks, body_mass = buf.blocks, bodies[0]
@@ -984,7 +1086,7 @@ def preconditioner(h, n_rot, bodies, contacts, work, free, buf):
                 blocks[b, i, j] = body_mass[b, i, j]
     c_node, c_body_a, c_arm_a, c_body_b = contacts[0], contacts[1], contacts[2], contacts[3]
     c_arm_b, tri, bary = contacts[4], contacts[11], contacts[12]
-    for ci in range(c_node.shape[0]):
+    for ci in range(n_contacts):
         i = c_node[ci]
         if i >= 0:
             for e in range(6):
@@ -998,31 +1100,42 @@ def preconditioner(h, n_rot, bodies, contacts, work, free, buf):
             _add_body_block(blocks, c_body_a[ci], c_arm_a, ci, contact_s, hh)
         if c_body_b[ci] >= 0:
             _add_body_block(blocks, c_body_b[ci], c_arm_b, ci, contact_s, hh)
-    if n_rot == 0:
-        _sym_inverse_columns(scratch, node_inv)
-        for i in range(n):
-            if not free[i]:
-                for e in range(6):
-                    node_inv[e, i] = 0.0
     if n_rot > 0:
         # A rotating node's translation and rotation, one 6x6 block: its joints' anchors and
         # its contacts (on the sphere's surface) couple the two strongly (a link's anchor
         # sits a spacing away), and two 3x3 blocks left CG 2x the iterations (measured).
-        rot_blocks, cross, diag_x = buf.rot_blocks, buf.cross, work[11]
-        for i in range(n_rot):
-            for e in range(6):
-                rot_blocks[i, e] = diag_r[i, e]
-            for p in range(3):
-                for q in range(3):
-                    cross[i, p, q] = diag_x[i, p, q]
-        for ci in range(c_node.shape[0]):
+        for ci in range(n_contacts):
             i = c_node[ci]
             if i >= 0:
                 a = c_arm_a
                 s = _row_sym(contact_s, ci)
                 _add_cross_sym(rot_blocks, i, s, a[ci, 0], a[ci, 1], a[ci, 2], hh)
                 _add_cross(cross, i, s, a[ci, 0], a[ci, 1], a[ci, 2], hh)
-        _coupled_inverse(scratch, rot_blocks, cross, free, node_inv, coupled_inv, buf.w, buf.sym)
+    if whole:
+        if n_rot == 0:
+            _sym_inverse_columns(scratch, node_inv)
+            for i in range(n):
+                if not free[i]:
+                    for e in range(6):
+                        node_inv[e, i] = 0.0
+        else:
+            w, sym = buf.w, buf.sym
+            _coupled_inverse(scratch, rot_blocks, cross, free, node_inv, coupled_inv, w, sym)
+    else:
+        for ci in range(n_contacts):
+            k, i0, i1, i2 = _contact_nodes(contacts, ci)
+            for t in range(k):
+                i = i0 if t == 0 else (i1 if t == 1 else i2)
+                if n_rot == 0:
+                    _sym_inverse_column(scratch, node_inv, i)
+                    if not free[i]:
+                        for e in range(6):
+                            node_inv[e, i] = 0.0
+                else:
+                    _coupled_inverse_1(
+                        i, n, scratch, rot_blocks, cross, free, node_inv, coupled_inv, buf.w,
+                        buf.sym,
+                    )  # fmt: skip
     for b in range(blocks.shape[0]):
         if free[body_off + 6 * b]:
             _invert_block(blocks, b, body_inv)
@@ -1036,7 +1149,6 @@ def preconditioner(h, n_rot, bodies, contacts, work, free, buf):
 @kernel
 def precondition(r, z, n, n_rot, node_inv, body_inv, coupled_inv):
     """z = P^-1 r (fixed entries 0, as P^-1 is there); returns max |z| [m/s]."""
-    out = 0.0
     R, Z, S = nodes_view(r, n), nodes_view(z, n), node_inv
     if n_rot == 0:
         for i in range(n):
@@ -1045,7 +1157,6 @@ def precondition(r, z, n, n_rot, node_inv, body_inv, coupled_inv):
             zy = S[1, i] * rx + S[3, i] * ry + S[4, i] * rz
             zz = S[2, i] * rx + S[4, i] * ry + S[5, i] * rz
             Z[0, i], Z[1, i], Z[2, i] = zx, zy, zz
-            out = max(out, abs(zx), abs(zy), abs(zz))
     else:  # translation and rotation together: z_r = S^-1 (r_r - W^T r_t), z_t = A^-1 r_t - W z_r
         A, C = node_inv, coupled_inv
         for i in range(n):
@@ -1064,8 +1175,8 @@ def precondition(r, z, n, n_rot, node_inv, body_inv, coupled_inv):
             y2 -= C[6, i] * w0 + C[7, i] * w1 + C[8, i] * w2
             z[i], z[n + i], z[2 * n + i] = y0, y1, y2
             z[3 * n + i], z[4 * n + i], z[5 * n + i] = w0, w1, w2
-            out = max(out, abs(y0), abs(y1), abs(y2), abs(w0), abs(w1), abs(w2))
     o = 3 * n + 3 * n_rot
+    out = max_abs(z, o)  # the nodes' entries, in a pass of its own (see max_abs)
     for b in range(body_inv.shape[0]):
         for i in range(6):
             s = 0.0
@@ -1095,6 +1206,37 @@ def change(u, u0, free):
         if free[j]:
             out = max(out, abs(u[j] - u0[j]))
     return out
+
+
+@kernel
+def max_abs(a, n):
+    """max |a[0..n-1]| in eight lanes. A max is exact, so any order gives the same bits; eight
+    independent lanes run at vector speed where one running max inside a loop that does
+    other work did not (the block-Jacobi application on 2,601 nodes 7.9 -> 5.1 us with the
+    max in a pass of its own, measured). A NaN is passed over, as Python's max passes it."""
+    m = n - n % 8
+    o0 = o1 = o2 = o3 = o4 = o5 = o6 = o7 = 0.0
+    for j in range(0, m, 8):
+        v = abs(a[j])
+        o0 = v if v > o0 else o0
+        v = abs(a[j + 1])
+        o1 = v if v > o1 else o1
+        v = abs(a[j + 2])
+        o2 = v if v > o2 else o2
+        v = abs(a[j + 3])
+        o3 = v if v > o3 else o3
+        v = abs(a[j + 4])
+        o4 = v if v > o4 else o4
+        v = abs(a[j + 5])
+        o5 = v if v > o5 else o5
+        v = abs(a[j + 6])
+        o6 = v if v > o6 else o6
+        v = abs(a[j + 7])
+        o7 = v if v > o7 else o7
+    for j in range(m, n):
+        v = abs(a[j])
+        o0 = v if v > o0 else o0
+    return max(max(max(o0, o1), max(o2, o3)), max(max(o4, o5), max(o6, o7)))
 
 
 @kernel
@@ -1140,6 +1282,16 @@ def dot(a, b):
     return s
 
 
+@njit(inline="always")
+def with_contacts(work, contact_s, contact_f):
+    """``work`` with other arrays for the contacts' blocks and forces (a trial point's)."""
+    return StepWork(
+        work.damp_n, work.damp_c, work.spring_h, work.rho, work.joint_h, work.joint_ht,
+        work.diag, work.diag_r, work.diag_x, contact_s, contact_f, work.link_scratch,
+        work.energy, work.acts, work.limit_acts, work.switched,
+    )  # fmt: skip
+
+
 @kernel
 def solve_step(
     u, u0, free, inv_mass, nodes, springs, joints, bodies, contacts, work, settings, stats, buf
@@ -1155,14 +1307,16 @@ def solve_step(
     n_nodes = nodes[6].shape[1]
     n = u.shape[0]
     n_contacts = contacts[0].shape[0]
+    n_springs = springs[0].shape[0]
     grad, grad_t = buf.grad, buf.grad_t
-    contact_s, contact_f = work[8], work[9]
+    contact_s, contact_f = work.contact_s, work.contact_f
     cs_t, cf_t = buf.contact_s[:n_contacts], buf.contact_f[:n_contacts]
-    work_t = work[:8] + (cs_t, cf_t) + work[10:]
+    work_t = with_contacts(work, cs_t, cf_t)  # the trial point's contacts go to cs_t, cf_t
     d, r, z, q, hp, ut = buf.d, buf.r, buf.z, buf.q, buf.hp, buf.ut
     inverses = (buf.node_inv, buf.body_inv, buf.coupled_inv)
 
     energy = evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
+    whole = True  # the links' blocks are new: the preconditioner's set-up of every node
     newton = cg_total = 0
     res_before = np.inf
     # How far each Newton step's CG goes, as a fraction eta of the residual: Eisenstat and
@@ -1174,19 +1328,26 @@ def solve_step(
     while True:
         # The residual as a velocity error: the block-Jacobi correction z = P^-1 (-grad) [m/s]
         # (grad / m would overstate it by the contact stiffness at a touching node).
-        preconditioner(h, n_rot, bodies, contacts, work, free, buf)
+        preconditioner(h, n_rot, bodies, contacts, work, free, buf, whole)
+        whole = False  # from now on only the contacts' nodes change, until blocks are made
         for j in range(n):
             d[j] = 0.0
             r[j] = -grad[j] if free[j] else 0.0
         res = precondition(r, z, n_nodes, n_rot, *inverses)
-        limit = max(tol, rtol * change(u, u0, free))
+        limit = max(tol, rtol * change(u, u0, free)) if rtol > 0.0 else tol  # a pass saved
         if res <= limit or newton >= max_newton:
             break
-        if res > 0.25 * res_before:
-            # Slow: a link crossed a kink of its law (a range's end, a limit) since its block
-            # was made. Newton's own blocks at this iterate restore the fast convergence.
+        if (res > 0.25 * res_before and n_springs > 0) or work.switched[0] > 0:
+            # Slow where springs turn (their blocks follow their direction), or a link's
+            # law switched since its block was made (a spring in or out of its dead band, a
+            # joint's axis across its soft limit): Newton's own blocks at this iterate
+            # restore the fast convergence. Otherwise a joint's block is the same at every
+            # iterate (its error is linear in u within a step): remaking it, 0.73 times a
+            # step on the paper's CJ mesh at 411 us a pass, bought nothing. The switch alone,
+            # not a refresh at every iterate: that took the SJ bed's landing from 1,403 to
+            # 989 us a step but cost 5-11 % at rest (docs/msd.md).
             energy = evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, True)
-            preconditioner(h, n_rot, bodies, contacts, work, free, buf)
+            preconditioner(h, n_rot, bodies, contacts, work, free, buf, True)
             for j in range(n):
                 r[j] = -grad[j] if free[j] else 0.0
             res = precondition(r, z, n_nodes, n_rot, *inverses)

@@ -91,6 +91,13 @@ Memory = namedtuple(
     ["keys", "slip", "lam", "index", "force", "triangle", "order",
      "found_i", "found_f", "found_t", "found_w"],
 )  # fmt: skip
+# The link passes' arrays, sized by the mesh (solver.StepWork without the contacts' arrays,
+# which are the Buffers', sized by the contacts' capacity).
+Work = namedtuple(
+    "Work",
+    ["damp_n", "damp_c", "spring_h", "rho", "joint_h", "joint_ht", "diag", "diag_r", "diag_x",
+     "link_scratch", "energy", "acts", "limit_acts", "switched"],
+)  # fmt: skip
 # The step's work arrays (sized by the simulation and the contacts' capacity, made anew when
 # either changes): the step's problem as the solver takes it (velocities, positions and
 # forces component-major, node and body rotations, body mass matrices and forces, the
@@ -305,10 +312,11 @@ def _arguments(model, layout, mem, work, stats, buf, C):
         model.h, model.n_rot, model.node_mass, model.node_drag, model.node_inertia,
         model.node_angular_drag, buf.x0, buf.force, buf.rot_c,
     )  # fmt: skip
-    wl = work[0]
-    step_work = (
-        wl[0], wl[1], wl[2], wl[3], wl[4], wl[5], wl[6], wl[7], buf.contact_s[:C],
-        buf.contact_f[:C], work[1], work[2], work[3],
+    w = work
+    step_work = sv.StepWork(
+        w.damp_n, w.damp_c, w.spring_h, w.rho, w.joint_h, w.joint_ht, w.diag, w.diag_r,
+        w.diag_x, buf.contact_s[:C], buf.contact_f[:C], w.link_scratch, w.energy, w.acts,
+        w.limit_acts, w.switched,
     )  # fmt: skip
     settings = (
         model.tol, model.rtol, model.max_newton, model.max_cg,
@@ -429,7 +437,7 @@ def _finish(model, nodes, bodies, layout, mem, counters, totals, args, buf):
         for k in range(3):
             mem.slip[c, k] = contacts[9][c, k]
             mem.index[c, k] = fi[c, k]
-            mem.force[c, k] = step_work[9][c, k]
+            mem.force[c, k] = step_work.contact_f[c, k]
             mem.triangle[c, k] = contacts[11][c, k]
     ct.key_order(mem.keys[:C], mem.order[:C], buf.order[:C])  # the next step looks them up
     counters[COUNT] = C
