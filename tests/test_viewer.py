@@ -360,14 +360,16 @@ CHROMIUM_ARGS = [
 ]  # fmt: skip
 
 # Playwright's locators wait on the page's actionability checks, which lag far behind on
-# software WebGL; reading the DOM and driving the real mouse and keyboard does not.
-_FIND = """([tag, text]) => {
+# software WebGL. The test acts on the element itself (focus, click) rather than on screen
+# coordinates, which a panel redrawing a message can move between reading and clicking (CI lost
+# all three clicks of a rebuild so); the keystrokes are the real keyboard's.
+_ACT = """([tag, text, action]) => {
     const el = [...document.querySelectorAll(tag)].find(e => e.textContent.trim() === text);
-    if (!el) return null;
+    if (!el) return false;
     const target = tag === 'label' ? document.getElementById(el.htmlFor) : el;
     target.scrollIntoView({block: 'center'});
-    const r = target.getBoundingClientRect();
-    return [r.x + r.width / 2, r.y + r.height / 2];
+    if (action === 'focus') { target.focus(); target.select(); } else { target.click(); }
+    return true;
 }"""
 
 
@@ -403,33 +405,39 @@ def test_browser_loads_panel_changes_a_parameter_rebuilds_and_screenshots(tmp_pa
             assert 0 < bottom <= 800, bottom
             page.set_viewport_size({"width": 1000, "height": 700})
 
-            def click(tag: str, text: str) -> None:
-                xy = page.evaluate(_FIND, [tag, text])
-                assert xy is not None, f"no {tag} {text!r} in the panel"
-                page.mouse.click(*xy)
+            def act(tag: str, text: str, action: str) -> None:
+                assert page.evaluate(_ACT, [tag, text, action]), f"no {tag} {text!r} in the panel"
 
             def set_k(value: float) -> bool:
                 """Type k into the panel; True once the server has it. A loaded machine can
-                drop the first keystrokes (the field not yet focused): then type again."""
+                drop keystrokes: then type again."""
                 for _ in range(3):
-                    click("label", "k [N/m]")
-                    page.keyboard.press("Control+A")
+                    act("label", "k [N/m]", "focus")
                     page.keyboard.type(f"{value:g}")
                     page.keyboard.press("Tab")
                     if _wait(lambda: app.panel.k.value == value, timeout=10.0):
                         return True
                 return False
 
+            def rebuild(done) -> bool:
+                """Press Rebuild until ``done()`` (a loaded machine can lose a click)."""
+                for _ in range(3):
+                    act("button", "Rebuild", "click")
+                    if _wait(done, timeout=20.0):
+                        return True
+                return False
+
+            def said() -> str:
+                return f"the viewer said: {list(app.messages)[-4:]}"
+
             sim = app.sim
-            assert set_k(-3.0)
-            click("button", "Rebuild")
-            assert _wait(lambda: any("refused" in m for m in app.messages))
+            assert set_k(-3.0), app.panel.k.value
+            assert rebuild(lambda: any("refused" in m for m in app.messages)), said()
             page.wait_for_function("document.body.innerText.includes('rebuild refused')")
             assert app.sim is sim  # the loop lives on with the old simulation
 
-            assert set_k(25.0)
-            click("button", "Rebuild")
-            assert _wait(lambda: app.sim is not sim and app.sim.scene.material.k == 25.0)
+            assert set_k(25.0), app.panel.k.value
+            assert rebuild(lambda: app.sim is not sim and app.sim.scene.material.k == 25.0), said()
             assert _wait(lambda: app.sim.time > 0.2)  # running live
             page.wait_for_timeout(1000)
             shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"))
