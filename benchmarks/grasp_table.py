@@ -1,6 +1,8 @@
 """The scripted grasp for every gripper on every engine with kinematic bodies, as the Markdown
 table in docs/grippers.md: what `springmesh grasp --gripper NAME --engine E --json` reports
-(the default cloth, 20 N grip force, 0.1 m lift).
+(the default cloth, 20 N grip force, 0.1 m lift). On an engine that simulates a model whole
+(mujoco) a gripper with a model runs twice: its pads as kinematic boxes (``--pad-boxes``, as on
+every engine) and the whole model on its joints (``--whole-model``, mujoco's default).
 
     .venv/bin/python benchmarks/grasp_table.py [--engine msd ...] [--grip-force 20]
 """
@@ -27,25 +29,31 @@ def main() -> None:
         if engines.available(e) and "kinematic-bodies" in engines.engine_module(e).CAPABILITIES
     ]  # fmt: skip
     print(
-        "| gripper | engine | lift / commanded | slip [mm] | peak force [N] | grip force held [N] "
-        "(commanded) | wall [s] |"
+        "| gripper | engine | fingers | lift / commanded | slip [mm] | peak force [N] | grip "
+        "force held [N] (commanded) | wall [s] |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for gripper in args.gripper or GRIPPERS:
         spec = preset(gripper)
         for engine in names:
-            t = time.perf_counter()
-            run = start_grasp(
-                spec, 0.10, engine=engine, scene=cloth_scene(), grip_force=args.grip_force
+            whole = spec.articulation is not None and "kinematic-models" in (
+                engines.engine_module(engine).CAPABILITIES
             )
-            r = run.run()
-            print(
-                f"| {gripper} | {engine} | {r.lift_achieved / r.lift_commanded:.3f} | "
-                f"{r.slip * 1000:.2f} | {r.peak_contact_force:.1f} | {r.hold_grip_force:.2f} "
-                f"({r.grip_force:g}{'' if r.grip_force_reached else ', not reached'}) | "
-                f"{time.perf_counter() - t:.1f} |",
-                flush=True,
-            )
+            for model in (False, True) if whole else (False,):
+                t = time.perf_counter()
+                run = start_grasp(
+                    spec, 0.10, engine=engine, scene=cloth_scene(), grip_force=args.grip_force,
+                    whole_model=model,
+                )  # fmt: skip
+                r = run.run()
+                print(
+                    f"| {gripper} | {engine} | {run.fingers} | "
+                    f"{r.lift_achieved / r.lift_commanded:.3f} | {r.slip * 1000:.2f} | "
+                    f"{r.peak_contact_force:.1f} | {r.hold_grip_force:.2f} ({r.grip_force:g}"
+                    f"{'' if r.grip_force_reached else ', not reached'}) | "
+                    f"{time.perf_counter() - t:.1f} |",
+                    flush=True,
+                )
 
 
 if __name__ == "__main__":

@@ -150,7 +150,10 @@ def test_grippers_lists_each_ones_source_license_stroke_speed_and_pads(capsys):
     by = {r["name"]: r for r in rows}
     assert by["robotiq-2f85"]["source"].endswith("robotiq_gripper_85.xml")
     assert by["robotiq-2f85"]["package"] == "robosuite" and by["robotiq-2f85"]["version"]
-    assert by["abb-smart"]["package"] == "rtb-data" and by["abb-smart"]["pads"] == "fitted boxes"
+    assert (
+        by["abb-smart"]["package"] == "rtb-data"
+        and by["abb-smart"]["pads"] == "convex meshes / fitted boxes"
+    )
     assert "source" not in by["onrobot-rg2"] and "no package" in by["onrobot-rg2"]["note"]
     for r in rows:
         assert r["stroke"][1] > r["stroke"][0] >= 0 and r["force"][1] > 0
@@ -214,3 +217,140 @@ def test_physx_pgs_cannot_squeeze_a_node_that_hard_and_the_result_says_so():
     r = run.run()
     assert r.grip_force_reached is False
     assert r.hold_grip_force < 10.0
+
+
+# -- the model simulated whole (MuJoCo) and exported beside the material ----------------------
+
+
+def _pad_centres(m, d, name: str, prefix: str) -> np.ndarray:
+    """(2, 3) world centres of a model's pads in a compiled model holding it under ``prefix``."""
+    import mujoco
+
+    defn = models.MODELS[name]
+    mujoco.mj_kinematics(m, d)
+    if not defn.fitted:
+        return np.array([d.geom_xpos[m.geom(prefix + p).id] for p in defn.pads])
+    shapes = models.pad_shapes(models.read(name).mj_model, defn)  # centres in the bodies
+    return np.array([
+        d.xpos[m.body(prefix + p).id] + d.xmat[m.body(prefix + p).id].reshape(3, 3) @ c
+        for p, (_, _, c, _) in zip(defn.pads, shapes, strict=True)
+    ])  # fmt: skip
+
+
+@needs_models
+@pytest.mark.parametrize("name", MODELLED)
+def test_the_model_simulated_whole_puts_its_pads_where_the_table_does(name):
+    """On its own joints in MuJoCo (KinematicModels), turned and moved, the model's pads are
+    the finger table's to 1 micron at every opening; each pad's body presses for its side."""
+    from springmesh.engines import build
+
+    spec = preset(name)
+    a = spec.articulation
+    sim = build(cloth_scene((2, 2), (0.1, 0.1)), "mujoco")
+    hand = Gripper(spec, (0.3, -0.2, 0.4), (0.9, 0.1, -0.2, 0.3), spec.stroke_max)
+    i = sim.add_kinematic_model(a.text, *hand.model_pose(), a.sides, "gripper")
+    for opening in np.linspace(spec.stroke_max, spec.stroke_min, 4):
+        hand.opening = opening
+        sim.set_kinematic_model_target(i, *hand.model_pose())
+        sim.step(1)
+        got = _pad_centres(sim.model, sim.data, name, "gripper_0/")
+        np.testing.assert_allclose(got, hand.pad_positions(), atol=1e-6)
+    defn = models.MODELS[name]
+    m = models.read(name).mj_model
+    for pad, side in zip(defn.pads, a.sides, strict=True):
+        body = m.body(pad).name if defn.fitted else m.body(m.geom(pad).bodyid[0]).name
+        assert body in side
+
+
+@needs_models
+def test_the_franka_hand_whole_reaches_the_grip_force_its_pad_boxes_do_not_on_mujoco():
+    """Its 16 mm pad boxes alone held 7.8 N of 20 on MuJoCo (docs/grippers.md); the whole
+    model's finger surfaces share the squeeze and the grip force is reached."""
+    scene = cloth_scene((6, 6), (0.3, 0.3))
+    run = start_grasp(preset("franka-hand"), 0.08, engine="mujoco", scene=scene)
+    assert run.model is not None and run.pads == []  # the default on MuJoCo: whole
+    r = run.run()
+    assert r.grip_force_reached and r.hold_grip_force == pytest.approx(20.0, rel=0.05), r
+    assert r.lift_achieved >= 0.9 * r.lift_commanded, r
+    assert r.released
+
+
+def test_the_whole_model_needs_an_engine_that_simulates_one(capsys):
+    assert main(["grasp", "--gripper", "franka-hand", "--engine", "physx", "--whole-model"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "whole_model" in err and "mujoco" in err
+
+
+@needs_models
+@pytest.mark.parametrize("name", MODELLED)
+def test_the_exported_gripper_opens_and_closes_on_its_own_actuators(name, tmp_path):
+    """`export --gripper`: the model beside the cloth, starting open above the corner
+    (keyframe grasp_start); its own actuators (couplers as joint equalities) close it."""
+    import mujoco
+
+    out = tmp_path / "cloth.xml"
+    cloth = [
+        "grid",
+        "--cells",
+        "6",
+        "6",
+        "--size",
+        "0.3",
+        "0.3",
+        "--joint",
+        "configurable",
+        "--k",
+        "50",
+        "--node-mass",
+        "0.01",
+        "--radius",
+        "0.01",
+        "--fixed",
+        "none",
+        "--node-gravity",
+        "--ground",
+        "-0.01",
+    ]  # the grasp's cloth (cloth_scene)
+    assert main(["export", *cloth, "--out", str(out), "--gripper", name]) == 0
+    m = mujoco.MjModel.from_xml_path(str(out))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("grasp_start").id)
+    spec = preset(name)
+    apart = lambda o: np.linalg.norm(np.subtract(*spec.table.pads(o)[0]))  # noqa: E731
+    gap = np.linalg.norm(np.subtract(*_pad_centres(m, d, name, "gripper/")))
+    assert gap == pytest.approx(apart(spec.stroke_max), abs=1e-6)  # open, as the table says
+    assert not any(m.tendon(t).name.startswith("gripper/") for t in range(m.ntendon))
+    assert m.nmocap == 1 and m.nu >= 1
+    a = spec.articulation
+    closed = a.joints(spec.table.drive_at(spec.stroke_min))
+    for i in range(m.nu):
+        d.ctrl[i] = closed[m.joint(m.actuator_trnid[i, 0]).name.removeprefix("gripper/")]
+    mujoco.mj_step(m, d, nstep=int(3.0 / m.opt.timestep))
+    assert np.isfinite(d.qpos).all()
+    gap = np.linalg.norm(np.subtract(*_pad_centres(m, d, name, "gripper/")))
+    # closed, but for what lies between: the cloth's corner node (2 r = 10 mm)
+    assert gap < apart(spec.stroke_min) + 0.2 * (apart(spec.stroke_max) - apart(spec.stroke_min))
+
+
+def test_a_gripper_without_a_model_is_refused_for_export_by_name(capsys, tmp_path):
+    out = tmp_path / "c.xml"
+    assert main(["export", "--preset", "cloth", "--out", str(out), "--gripper", "onrobot-rg2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "onrobot-rg2" in err and "no model" in err
+    assert not out.exists()
+
+
+@needs_models
+def test_the_smartgripper_pads_are_its_finger_meshes_where_an_engine_has_meshes():
+    """Its fingers are meshes only: on PhysX each pad is the convex hull of the finger's
+    collision mesh, whose bounding box is the fitted box msd uses; both hold the cloth."""
+    spec = preset("abb-smart")
+    for v, half in zip(spec.pad_meshes, spec.table.pad_half, strict=True):
+        np.testing.assert_allclose(v.max(axis=0), half, atol=1e-9)
+        np.testing.assert_allclose(v.min(axis=0), -half, atol=1e-9)
+    scene = cloth_scene((6, 6), (0.3, 0.3))
+    for engine, fingers in (("physx", "pad meshes"), ("msd", "pad boxes")):
+        r = start_grasp(spec, 0.08, engine=engine, scene=scene).run()
+        assert r.fingers == fingers and r.to_dict()["fingers"] == fingers
+        assert r.grip_force_reached and r.lift_achieved >= 0.95 * r.lift_commanded, r
+        assert r.slip < 0.001, r

@@ -462,6 +462,49 @@ def test_kinematic_bodies_push_and_feel(engine):
     assert math.isfinite(sim.state().object_poses[0, 0])
 
 
+def _first_touch(sim, pad: int) -> int:
+    """Steps until kinematic body ``pad`` (at x = 4) sweeping +x at 1 m/s feels the ball."""
+    for k in range(100):
+        sim.set_kinematic_target(pad, (4.0 + 0.01 * (k + 1), 0, 0.5))
+        sim.step(1)
+        if np.abs(sim.kinematic_contact_forces()[0][pad]).max() > 0:
+            return k
+    raise AssertionError("the pad never touched the ball")
+
+
+def test_a_kinematic_mesh_is_its_convex_hull(engine):
+    """A mesh pad from a box's corners and points inside it meets the ball when the box pad
+    does, shares the boxes' indices, and pushes the ball along; a flat one is refused."""
+    claims(engine, "kinematic-meshes")
+    from springmesh.engines import KinematicMeshes
+
+    ball = (Sphere(radius=0.2, mass=1.0, position=(5, 0, 0.2)),)
+    touch = []
+    for mesh in (False, True):
+        scene = Scene(far_mesh(), sm.Material(), ball, ground=Ground(height=0.0))
+        sim = build(scene, engine, exact=False)
+        assert isinstance(sim, KinematicMeshes)
+        sim.add_kinematic_box((0.1, 0.1, 0.1), (0.0, 3.0, 2.0))  # out of the way: index 0
+        half = np.array([0.1, 0.5, 0.5])
+        corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * 3)).reshape(3, -1).T * half
+        inside = np.random.default_rng(0).uniform(-0.9, 0.9, (20, 3)) * half
+        pad = (
+            sim.add_kinematic_mesh(np.vstack([corners, inside]), (4.0, 0, 0.5))
+            if mesh
+            else sim.add_kinematic_box(half, (4.0, 0, 0.5))
+        )
+        assert pad == 1 and len(sim.kinematic_poses()) == 2
+        sim.step(20)
+        touch.append(_first_touch(sim, pad))
+        for k in range(30):
+            sim.set_kinematic_target(pad, (4.0 + 0.01 * (touch[-1] + 2 + 2 * k), 0, 0.5))
+            sim.step(1)
+        assert sim.state().object_poses[0, 0] > 5.05  # the ball was pushed along
+    assert abs(touch[1] - touch[0]) <= 1, touch
+    with pytest.raises(ParameterError, match="vertices"):
+        sim.add_kinematic_mesh(corners * [1.0, 1.0, 0.0], (0.0, 0.0, 3.0))
+
+
 def _pad_sweep(engine):
     """A pad sweeping +x through a ball on the ground, and the path it takes: 40 steps."""
     scene = Scene(

@@ -279,3 +279,70 @@ def test_a_soft_limit_that_acts_is_flagged_by_name():
         said = [w for w in sim.diagnostics.warnings if "soft linear limit" in w]
         assert bool(said) == flagged
         assert not said or ("radial" in said[0] and "per axis" in said[0])
+
+
+# -- kinematic models (a gripper's own MJCF, moved whole) -----------------------------------
+
+_JAW = """<mujoco><worldbody><body name="base">
+  <geom type="box" size="0.05 0.05 0.01" mass="0.2"/>
+  <body name="jaw" pos="0 0 -0.05"><joint name="slide" type="slide" axis="1 0 0"
+      range="0 0.01" damping="50" frictionloss="2"/>
+    <geom name="pad" type="box" size="0.01 0.02 0.02" mass="0.01"/></body>
+</body></worldbody>
+<actuator><position joint="slide" kp="100"/></actuator></mujoco>"""
+
+
+def _jaw_sim():
+    scene = Scene(sm.grid((2, 2), size=(0.2, 0.2)), sm.Material(collider_radius=0.01))
+    return engines.build(scene, "mujoco")
+
+
+def test_a_kinematic_model_reaches_its_targets_exactly_and_feels_its_contacts():
+    """The root and every joint where they were told after each step, whatever the model's
+    own actuators, limits, damping and friction loss (taken out); the pad's contact with a
+    fixed node read back on its group."""
+    from springmesh.engines import KinematicModels
+
+    sim = _jaw_sim()
+    assert isinstance(sim, KinematicModels)
+    node = sim.state().node_positions[0]  # a fixed corner node (r = 1 cm)
+    i = sim.add_kinematic_model(_JAW, node + [0.3, 0, 0.05], (1, 0, 0, 0), {}, [["jaw"]], "jaw")
+    km = sim._models[i]
+    # past the model's own joint range (0.01): the engine imposes the value, not the model
+    for x, slide in ((0.15, 0.02), (0.0, 0.03)):
+        sim.set_kinematic_model_target(i, node + [x, 0, 0.05], (1, 0, 0, 0), {"slide": slide})
+        sim.step(3)
+        d = sim.data
+        np.testing.assert_allclose(d.qpos[km.q_root : km.q_root + 3], node + [x, 0, 0.05])
+        assert d.qpos[km.q_joint[0]] == pytest.approx(slide)
+    # the pad (at x + slide, 2 cm wide) pressed 5 mm into the fixed node's sphere from +x
+    pad_half = 0.01
+    sim.set_kinematic_model_target(
+        i, node + [0.01 + pad_half - 0.005 - 0.03, 0, 0.05], (1, 0, 0, 0), {"slide": 0.03}
+    )
+    sim.step(2)
+    forces, touched = sim.kinematic_model_forces(i)
+    assert forces.shape == (1, 3) and forces[0, 0] > 1.0  # pushed back along +x
+    assert touched == [{0}]
+    assert sim.model.nu == 0 and sim.model.neq == 0  # its actuator taken out
+
+
+def test_a_kinematic_model_refuses_what_it_cannot_drive_by_name():
+    from springmesh.errors import ParameterError
+
+    sim = _jaw_sim()
+    with pytest.raises(ParameterError, match="joint.*slide"):
+        sim.add_kinematic_model(_JAW, (0, 0, 1), (1, 0, 0, 0), {"elbow": 0.1}, [["jaw"]])
+    with pytest.raises(ParameterError, match="groups"):
+        sim.add_kinematic_model(_JAW, (0, 0, 1), (1, 0, 0, 0), {}, [["finger"]])
+    with pytest.raises(ParameterError, match="model"):
+        sim.add_kinematic_model("<not a model/>", (0, 0, 1), (1, 0, 0, 0), {}, [])
+    ball = _JAW.replace('type="slide" axis="1 0 0"', 'type="ball"').replace(
+        '<actuator><position joint="slide" kp="100"/></actuator>', ""
+    )
+    with pytest.raises(UnsupportedSceneError, match="hinge or a slide"):
+        sim.add_kinematic_model(ball, (0, 0, 1), (1, 0, 0, 0), {}, [["jaw"]])
+    assert sim._models == []  # nothing half-added
+    i = sim.add_kinematic_model(_JAW, (0, 0, 1), (1, 0, 0, 0), {}, [["jaw"]])
+    with pytest.raises(ParameterError, match="kinematic model"):
+        sim.set_kinematic_model_target(i + 1, (0, 0, 1), (1, 0, 0, 0), {})

@@ -31,6 +31,15 @@ def grasp(
             "it (within the gripper's range, `springmesh grippers`; default 20 N)."
         ),
     ] = None,
+    whole_model: Annotated[
+        bool | None,
+        typer.Option(
+            "--whole-model/--pad-boxes",
+            help="Simulate the gripper's model whole (every collision geom, on its own "
+            "joints) or only its two pads as kinematic boxes. Default: whole where the "
+            "engine can (mujoco), else pad boxes.",
+        ),
+    ] = None,
     cells: Annotated[tuple[int, int], typer.Option(help="Cloth cells per side.")] = (10, 10),
     size: Annotated[tuple[float, float], typer.Option(help="Cloth size [m].")] = (0.5, 0.5),
     k: Annotated[float, typer.Option(help="Cloth link stiffness [N/m].")] = 50.0,
@@ -72,7 +81,10 @@ def grasp(
         check_usd_path(usd, "usd")
     opts = checked_engine_options(engine, grasp_options(engine, engine_opts))
     scene = cloth_scene(cells, size, k=k)
-    run = start_grasp(spec, lift, finger_speed, engine, opts, scene=scene, grip_force=grip_force)
+    run = start_grasp(
+        spec, lift, finger_speed, engine, opts, scene=scene, grip_force=grip_force,
+        whole_model=whole_model,
+    )  # fmt: skip
     recorder = None
     if usd is not None:
         from springmesh.io.usd import Recorder

@@ -72,6 +72,14 @@ def export(
         list[str] | None,
         typer.Option(help="MJCF: a mujoco engine option, KEY=VALUE (repeat)."),
     ] = None,
+    gripper: Annotated[
+        str | None,
+        typer.Option(
+            help="MJCF: this gripper's own model beside the material, open above the cloth's "
+            "corner (a mocap root, its actuators, keyframe grasp_start), under the mujoco "
+            "engine's grasp options (docs/grippers.md)."
+        ),
+    ] = None,
     usd_physics: Annotated[
         bool,
         typer.Option(
@@ -103,6 +111,7 @@ def export(
     # An option the format cannot use is refused by name, not ignored.
     for flag, given, formats in (
         ("--mujoco-option", bool(mujoco_option), (".xml",)),
+        ("--gripper", gripper is not None, (".xml",)),
         ("--usd-physics", usd_physics, usd.USD_SUFFIXES),
         ("--usd-nodes", usd_nodes, usd.USD_SUFFIXES),
         ("--cube-mass", cube_mass != 0.0, (".xml", *usd.USD_SUFFIXES)),
@@ -148,10 +157,24 @@ def export(
             data["joints"] = len(mjcf.built_links(scene))
         emit(data, as_json)
         return
-    opts = make_options("mujoco", parse_assignments("--mujoco-option", mujoco_option or []))
-    io.atomic_write_text(out, mjcf.scene_xml(scene, opts))
+    given = parse_assignments("--mujoco-option", mujoco_option or [])
+    if gripper is not None:  # what the engine grasps a cloth with (GRASP_OPTIONS), unless told
+        from springmesh.engines import grasp_options
+
+        given = {**grasp_options("mujoco"), **given}
+    opts = make_options("mujoco", given)
+    if gripper is None:
+        io.atomic_write_text(out, mjcf.scene_xml(scene, opts))
+    else:
+        from springmesh.gripper import preset as gripper_preset
+        from springmesh.gripper.mjcf import scene_with_gripper
+
+        io.atomic_write_text(out, scene_with_gripper(scene, gripper_preset(gripper), opts))
     built = len(mjcf.built_links(scene))
-    emit({"out": str(out), "nodes": top.n_nodes, "links": built}, as_json)
+    data = {"out": str(out), "nodes": top.n_nodes, "links": built}
+    if gripper is not None:
+        data["gripper"] = gripper
+    emit(data, as_json)
 
 
 def register(app: typer.Typer) -> None:

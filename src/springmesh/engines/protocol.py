@@ -9,6 +9,7 @@ implement it.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
@@ -173,6 +174,55 @@ class KinematicBodies(Protocol):
 
 
 @runtime_checkable
+class KinematicMeshes(Protocol):
+    """Kinematic bodies of a convex shape (a gripper's fitted pad: its finger's collision
+    mesh), among the kinematic boxes: moved, posed and felt by the same index."""
+
+    def add_kinematic_mesh(
+        self,
+        vertices: np.ndarray,
+        position: np.ndarray | tuple[float, float, float],
+        quaternion: np.ndarray | tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
+        friction: float = 1.0,
+        name: str = "pad",
+    ) -> int:
+        """The convex hull of ``vertices`` (V, 3) in its own frame, at the pose; its index
+        among the kinematic bodies (KinematicBodies' boxes)."""
+
+
+@runtime_checkable
+class KinematicModels(Protocol):
+    """Articulated models read whole (a gripper's own MJCF or URDF) moved kinematically: the
+    root body to a pose and every named joint to a value after each step; their contacts
+    felt per group of bodies (a gripper's two fingers)."""
+
+    def add_kinematic_model(
+        self,
+        text: str,
+        position: np.ndarray | tuple[float, float, float],
+        quaternion: np.ndarray | tuple[float, float, float, float],
+        joints: Mapping[str, float],
+        groups: Sequence[Sequence[str]],
+        name: str = "model",
+    ) -> int:
+        """The model in ``text`` with its root body at the pose and its ``joints`` at their
+        values (the rest at zero); ``groups``: body names whose contact forces are summed."""
+
+    def set_kinematic_model_target(
+        self,
+        index: int,
+        position: np.ndarray | tuple[float, float, float],
+        quaternion: np.ndarray | tuple[float, float, float, float],
+        joints: Mapping[str, float],
+    ) -> None:
+        """Where model ``index``'s root and joints will be after the next step."""
+
+    def kinematic_model_forces(self, index: int) -> tuple[np.ndarray, list[set[int]]]:
+        """(G, 3) contact force on each group of model ``index`` over the last step [N],
+        and the nodes each group touched."""
+
+
+@runtime_checkable
 class KinematicPaths(Protocol):
     """Kinematic boxes moved along a path of many steps in one call (a gripper's path over an
     action), where an engine can do without a call a step; :func:`step_along` falls back to
@@ -246,6 +296,8 @@ CAPABILITIES: dict[str, type] = {
     "runtime-edits": RuntimeEdits,
     "kinematic-bodies": KinematicBodies,
     "kinematic-paths": KinematicPaths,
+    "kinematic-models": KinematicModels,
+    "kinematic-meshes": KinematicMeshes,
     "tearing": Tearing,
     "link-forces": LinkForces,
 }
@@ -305,6 +357,17 @@ def check_node_forces(forces: Any, n_nodes: int) -> np.ndarray:
     if f.shape != (n_nodes, 3) or not np.isfinite(f).all():
         raise ParameterError("forces", f"array of shape {f.shape}", "must be finite (N, 3)")
     return f
+
+
+def check_hull(vertices: Any, friction: float) -> np.ndarray:
+    """A kinematic mesh's (V, 3) finite vertices spanning a volume (V >= 4), and its friction."""
+    v = np.asarray(vertices, float)
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) < 4 or not np.isfinite(v).all():
+        raise ParameterError("vertices", f"shape {v.shape}", "must be (V >= 4, 3) finite numbers")
+    if np.linalg.matrix_rank(v[1:] - v[0], tol=1e-9) < 3:
+        raise ParameterError("vertices", f"{len(v)} points", "must span a volume (not flat)")
+    check_positive("friction", friction, allow_zero=True)
+    return v
 
 
 def check_pad(half_size: Any, friction: float) -> np.ndarray:

@@ -106,8 +106,12 @@ class Gripper:
     def pad_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """(2, 3) centres and (2, 4) orientations of the two pads in world coordinates (the
         +x pad first)."""
-        p, q = self.spec.table.pads(self.opening)
-        world_q = quat_multiply(np.tile(self.quaternion, (2, 1)), q)
+        return self._in_world(*self.spec.table.pads(self.opening))
+
+    def _in_world(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Poses in the hand frame, positions (..., 3) and quaternions (..., 4), carried by the
+        hand into world coordinates."""
+        world_q = quat_multiply(np.broadcast_to(self.quaternion, np.shape(q)), q)
         return self.position + rotation(self.quaternion).apply(p), world_q
 
     def pad_boxes(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -137,9 +141,17 @@ class Gripper:
         """World positions (V, 3) and quaternions (V, 4) of the model's visual meshes
         (``spec.table.visuals``): the table's poses at the fingers' opening, carried by the
         hand. Empty for a box preset."""
-        p, q = self.spec.table.visual_poses(self.opening)
-        world_q = quat_multiply(np.tile(self.quaternion, (len(q), 1)), q)
-        return self.position + rotation(self.quaternion).apply(p), world_q
+        return self._in_world(*self.spec.table.visual_poses(self.opening))
+
+    def model_pose(self) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+        """The model's root body in world coordinates (position (3,), quaternion (4,)) and
+        its coupled joints' values at the fingers' opening, for an engine that simulates the
+        model whole (``spec.articulation``, which must be set)."""
+        a = self.spec.articulation
+        if a is None:
+            raise ParameterError("gripper", self.spec.name, "has no model to simulate whole")
+        at, turn = self._in_world(a.root_position, a.root_quaternion)
+        return at, turn, a.joints(self.spec.table.drive_at(self.opening))
 
     def boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Centres (3, 3), quaternions (3, 4), half sizes (3, 3) of the pads and the palm."""

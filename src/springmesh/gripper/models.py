@@ -194,7 +194,8 @@ def _load_mjcf(path: Path):
     root = ET.parse(path).getroot()
     repairs = drop_duplicate_and_missing_meshes(root, path.parent) + radian_angles(root)
     repairs += drop_sensors(root)
-    return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode")), repairs
+    text = ET.tostring(root, encoding="unicode")
+    return mujoco.MjModel.from_xml_string(text), repairs, text
 
 
 # The SmartGripper macro, called on a bare hand link (utilities.xacro defines PI, which
@@ -223,9 +224,8 @@ def _load_xacro(path: Path):
     compiler = ET.SubElement(ET.SubElement(root, "mujoco"), "compiler")
     for k in ("discardvisual", "fusestatic", "strippath"):
         compiler.set(k, "false")
-    return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode")), [
-        "expanded the xacro (xacrodoc)"
-    ]
+    text = ET.tostring(root, encoding="unicode")
+    return mujoco.MjModel.from_xml_string(text), ["expanded the xacro (xacrodoc)"], text
 
 
 def pad_shapes(m, model: ModelDef) -> list[tuple[bool, int, np.ndarray, np.ndarray]]:
@@ -264,6 +264,12 @@ def pad_geometry(
 
 def _collision_bounds(m, body: int) -> tuple[np.ndarray, np.ndarray]:
     """Bounding box, in the body's frame, of the body's collision mesh vertices."""
+    pts = collision_points(m, body)
+    return pts.min(axis=0), pts.max(axis=0)
+
+
+def collision_points(m, body: int) -> np.ndarray:
+    """(V, 3) vertices of the body's collision meshes, in the body's frame."""
     import mujoco
 
     pts = []
@@ -278,8 +284,7 @@ def _collision_bounds(m, body: int) -> tuple[np.ndarray, np.ndarray]:
         pts.append(v @ r.reshape(3, 3).T + m.geom_pos[g])
     if not pts:
         raise ParameterError("pad", m.body(body).name, "has no collision mesh to fit a box to")
-    allp = np.vstack(pts)
-    return allp.min(axis=0), allp.max(axis=0)
+    return np.vstack(pts)
 
 
 def _mesh_vertices(m, mesh: int) -> np.ndarray:
@@ -324,6 +329,30 @@ def set_drive(m, d, model: ModelDef, s: float) -> None:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
+class Articulation:
+    """The model itself, for an engine that simulates it whole (MuJoCo attaches it beside
+    the material, docs/grippers.md): its text as repaired, where its root body sits in the
+    hand frame, the joints the finger drive moves, and which bodies press for which pad.
+
+    ``text``: MJCF, or URDF (the SmartGripper's expanded xacro), that MuJoCo reads as it is
+    (mesh files at absolute paths); ``root``: the first body's name; ``root_position`` (3,)
+    and ``root_quaternion`` (4,) its pose in the hand frame; ``couplings``: joint ->
+    coefficient of the drive; ``sides``: the bodies moving with pad 0 (+x) and with pad 1.
+    """
+
+    text: str
+    root: str
+    root_position: np.ndarray
+    root_quaternion: np.ndarray
+    couplings: dict[str, float]
+    sides: tuple[tuple[str, ...], tuple[str, ...]]
+
+    def joints(self, drive: float) -> dict[str, float]:
+        """Every coupled joint's value at finger drive ``drive`` (FingerTable.drive_at)."""
+        return {j: c * float(drive) for j, c in self.couplings.items()}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class Loaded:
     """A model as read: MuJoCo's model of it, what was repaired, its finger table."""
 
@@ -332,13 +361,17 @@ class Loaded:
     table: FingerTable
     frame: tuple[np.ndarray, np.ndarray]  # hand frame in the model's: origin (3,), axes (3, 3)
     pad_friction: float  # the pad geoms' sliding friction (MuJoCo's default 1 for a URDF)
+    articulation: Articulation
+    # A fitted pad's collision mesh vertices (V, 3) in the pad's frame, each pad's (None:
+    # the model's pads are boxes): the convex pad an engine with kinematic meshes gets.
+    pad_meshes: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def load(model: ModelDef, path: Path) -> Loaded:
     """Read ``path`` and tabulate its fingers (:class:`FingerTable`)."""
     import mujoco
 
-    m, repairs = (_load_mjcf if model.kind == "mjcf" else _load_xacro)(path)
+    m, repairs, text = (_load_mjcf if model.kind == "mjcf" else _load_xacro)(path)
     d = mujoco.MjData(m)
     for joint in model.couplings:
         if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint) < 0:
@@ -379,7 +412,27 @@ def load(model: ModelDef, path: Path) -> Loaded:
         visual_quaternion=vis_quat,
     )
     friction = 1.0 if model.fitted else float(m.geom(model.pads[0]).friction[0])
-    return Loaded(m, tuple(repairs), table, (origin, axes), friction)
+    set_drive(m, d, model, drive[order[-1]])  # open: each finger's bodies well off the middle
+    side = to_hand(d.xpos)[:, 0]
+    sides = tuple(
+        tuple(m.body(b).name for b in range(2, m.nbody) if sign * side[b] > SIDE)
+        for sign in (1.0, -1.0)
+    )
+    articulation = Articulation(
+        text=text,
+        root=m.body(1).name,  # it has no joint: its pose does not move with the drive
+        root_position=to_hand(d.xpos[1]),
+        root_quaternion=quats(d.xmat[1].reshape(1, 3, 3))[0],
+        couplings=dict(model.couplings),
+        sides=sides,
+    )
+    meshes = None
+    if model.fitted:  # the pad's frame: the fitted box's, its centre in the body's frame
+        meshes = tuple(collision_points(m, i) - centre for _, i, centre, _ in shapes)
+    return Loaded(m, tuple(repairs), table, (origin, axes), friction, articulation, meshes)
+
+
+SIDE = 1e-3  # [m] a body this far off the hand's middle (x = 0), open, moves with a pad
 
 
 def _opening(pos: np.ndarray, rot: np.ndarray, half: np.ndarray, x: np.ndarray) -> float:

@@ -1,7 +1,8 @@
 """The original demo's scripted grasp: phases, the hand's motion, and a run on an engine.
 
-The pads are an engine's kinematic boxes (the KinematicBodies capability); the cloth is held
-by contact and friction only, never attached.
+The pads are an engine's kinematic boxes (the KinematicBodies capability), or, where the
+engine simulates a model whole (KinematicModels: MuJoCo), the gripper's own model on its
+joints; the cloth is held by contact and friction only, never attached.
 """
 
 from __future__ import annotations
@@ -14,7 +15,15 @@ from typing import Any
 
 import numpy as np
 
-from springmesh.engines import DEFAULT_ENGINE, EngineOptions, KinematicBodies, Simulation, build
+from springmesh.engines import (
+    DEFAULT_ENGINE,
+    EngineOptions,
+    KinematicBodies,
+    KinematicMeshes,
+    KinematicModels,
+    Simulation,
+    build,
+)
 from springmesh.errors import ParameterError, UnsupportedSceneError, check_positive
 from springmesh.gripper.kinematics import Gripper
 from springmesh.gripper.scenes import cloth_scene, corner_node
@@ -127,6 +136,7 @@ class GraspResult:
     sim_time: float
     steps: int
     wall_time: float
+    fingers: str = "pad boxes"  # what touched the cloth: also "pad meshes", "whole model"
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -137,7 +147,14 @@ GRIPPING = ("close", "lift", "rotate")  # the phases a grip force holds through
 
 class GraspRun:
     """The scripted sequence driven step by step on an engine (the viewer interleaves it
-    with drawing; :meth:`run` does it all at once)."""
+    with drawing; :meth:`run` does it all at once).
+
+    ``whole_model``: None (the default) simulates the gripper's model whole where it has one
+    and the engine can (MuJoCo), every collision geom of it touching the cloth; False keeps
+    its two pads as kinematic bodies, as on every engine; True insists on the model. A pad
+    is its model's box, or, where the model's finger is a mesh (the SmartGripper's), that
+    mesh's convex hull on an engine with kinematic meshes (PhysX, MuJoCo) and its fitted box
+    elsewhere (``fingers`` says which)."""
 
     def __init__(
         self,
@@ -149,6 +166,7 @@ class GraspRun:
         finger_speed: float | None = None,
         grip_force: float | None = None,
         to_width: bool = False,
+        whole_model: bool | None = None,
         **sequence_options: Any,
     ) -> None:
         if not isinstance(sim, KinematicBodies):
@@ -193,10 +211,36 @@ class GraspRun:
         first = self.phases[0]
         self.start = dataclasses.replace(first, name="start", duration=0.0)
         self.gripper = Gripper(spec, first.position, first.quaternion, first.opening, finger_speed)
-        self.pads = [
-            sim.add_kinematic_box(h, p, q, spec.pad_friction, f"pad_{i}")
-            for i, (h, p, q) in enumerate(self.gripper.pad_boxes())
-        ]
+        # The model simulated whole (every collision geom of it, on its own joints) where
+        # the engine can (KinematicModels: MuJoCo); else its pads as kinematic bodies.
+        a = spec.articulation
+        can = a is not None and isinstance(sim, KinematicModels)
+        if whole_model and not can:
+            raise UnsupportedSceneError(
+                f"whole_model: gripper {spec.name!r} on engine {sim.engine!r} needs a model "
+                "read from its package and an engine with kinematic models (mujoco)"
+            )
+        self.model: int | None = None  # the model's index among the engine's (whole)
+        self.pads: list[int] = []  # the pads' indices among the engine's kinematic bodies
+        meshes = spec.pad_meshes is not None and isinstance(sim, KinematicMeshes)
+        if can and whole_model is not False:
+            pos, q, joints = self.gripper.model_pose()
+            self.model = sim.add_kinematic_model(a.text, pos, q, joints, a.sides, "gripper")
+        elif meshes:  # a fitted pad as its finger's collision mesh (convex)
+            pos, quat = self.gripper.pad_poses()
+            self.pads = [
+                sim.add_kinematic_mesh(v, p, q, spec.pad_friction, f"pad_{i}")
+                for i, (v, p, q) in enumerate(zip(spec.pad_meshes, pos, quat, strict=True))
+            ]
+        else:
+            self.pads = [
+                sim.add_kinematic_box(h, p, q, spec.pad_friction, f"pad_{i}")
+                for i, (h, p, q) in enumerate(self.gripper.pad_boxes())
+            ]
+        # what touches the cloth: "whole model", "pad meshes" or "pad boxes"
+        self.fingers = (
+            "whole model" if self.model is not None else "pad meshes" if meshes else "pad boxes"
+        )
         self.pad_squeeze = 0.0  # the force the pads squeezed with over the last step [N]
         self._hold_squeeze: list[float] = []
         self.duration = sum(ph.duration for ph in self.phases)
@@ -237,14 +281,17 @@ class GraspRun:
         self.gripper.command(ph.opening, force=self.grip_force if ph.name in GRIPPING else None)
         self.gripper.set_pose(pos, q)
         self.gripper.update(dt, self.pad_squeeze)
-        for pad, p, pq in zip(self.pads, *self.gripper.pad_poses(), strict=True):
-            self.sim.set_kinematic_target(pad, p, pq)
+        if self.model is not None:
+            self.sim.set_kinematic_model_target(self.model, *self.gripper.model_pose())
+        else:
+            for pad, p, pq in zip(self.pads, *self.gripper.pad_poses(), strict=True):
+                self.sim.set_kinematic_target(pad, p, pq)
         self.sim.step(1)
         check_state(self.sim)  # a blow-up ends the grasp with its cause, not NaN results
-        forces, _ = self.sim.kinematic_contact_forces()
-        mags = np.linalg.norm(forces[self.pads], axis=1)
+        forces = self.pad_forces()
+        mags = np.linalg.norm(forces, axis=1)
         self.last_forces = mags
-        self.pad_squeeze = self.gripper.squeeze(forces[self.pads])
+        self.pad_squeeze = self.gripper.squeeze(forces)
         self.peak_force = max(self.peak_force, float(mags.max(initial=0.0)))
         if ph.name == "rotate":
             self._hold_forces.append(float(mags.max(initial=0.0)))
@@ -253,6 +300,13 @@ class GraspRun:
             self._mark(self.phases[i].name)
         self._wall += time.perf_counter() - t0
         self._steps += 1
+
+    def pad_forces(self) -> np.ndarray:
+        """(2, 3) contact force on each finger over the last step [N]: on its pad box, or on
+        every body of the model that moves with that pad (``spec.articulation.sides``)."""
+        if self.model is not None:
+            return self.sim.kinematic_model_forces(self.model)[0]
+        return self.sim.kinematic_contact_forces()[0][self.pads]
 
     def run(self, on_step: Callable[[GraspRun], None] | None = None) -> GraspResult:
         while not self.done:
@@ -288,6 +342,7 @@ class GraspRun:
             sim_time=self._steps * self.sim.scene.dt,
             steps=self._steps,
             wall_time=self._wall,
+            fingers=self.fingers,
         )
 
 
@@ -309,11 +364,13 @@ def start_grasp(
     settle_steps: int = 30,
     grip_force: float | None = None,
     to_width: bool = False,
+    whole_model: bool | None = None,
 ) -> GraspRun:
     """The demo on an engine: the cloth (``scene``, default :func:`cloth_scene`) settled on
     the ground for ``settle_steps``, then the scripted grasp ready to step. ``options``
     None: the engine's ``GRASP_OPTIONS`` where it has them (see :func:`grasp_options`).
-    ``grip_force`` [N] (default: the gripper's) and ``to_width``: see :class:`GraspRun`."""
+    ``grip_force`` [N] (default: the gripper's), ``to_width`` and ``whole_model``: see
+    :class:`GraspRun`."""
     if grip_force is not None:
         spec.check_force(grip_force)  # refused before the engine builds the cloth
     sim = build(
@@ -323,5 +380,6 @@ def start_grasp(
         GraspRun(sim, spec, lift=lift)
     sim.step(settle_steps)
     return GraspRun(
-        sim, spec, lift=lift, finger_speed=finger_speed, grip_force=grip_force, to_width=to_width
-    )
+        sim, spec, lift=lift, finger_speed=finger_speed, grip_force=grip_force,
+        to_width=to_width, whole_model=whole_model,
+    )  # fmt: skip

@@ -33,6 +33,14 @@ class GripperSpec:
     # From the model: the pads' poses over the opening (None: two box pads of pad_size).
     fingers: models.FingerTable | None = None
     model: ModelInfo | None = None
+    # The model whole, for an engine that simulates it (None: a box preset).
+    articulation: models.Articulation | None = None
+    # Fitted pads' collision meshes (V, 3) in each pad's frame, for an engine with kinematic
+    # meshes (None: the pads are boxes, the model's or the data sheet's).
+    pad_meshes: tuple[np.ndarray, np.ndarray] | None = dataclasses.field(
+        default=None,
+        compare=False,  # arrays: the spec stays comparable and hashable
+    )
     note: str = ""  # what a user should know (a fallback, a fitted box)
 
     def __post_init__(self) -> None:
@@ -115,7 +123,7 @@ class GripperSpec:
         }
         if self.model is not None:
             out.update(self.model.describe())
-            out["pads"] = "fitted boxes" if self.model.fitted else "model boxes"
+            out["pads"] = "convex meshes / fitted boxes" if self.model.fitted else "model boxes"
         return out
 
 
@@ -188,5 +196,7 @@ def preset(name: str) -> GripperSpec:
         pad_friction=loaded.pad_friction,
         fingers=t,
         model=info,
+        articulation=loaded.articulation,
+        pad_meshes=loaded.pad_meshes,
         note=defn.note,
     )

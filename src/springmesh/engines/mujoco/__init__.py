@@ -22,7 +22,14 @@ from springmesh.scene import Scene
 
 SUMMARY = "MuJoCo: nodes as bodies on slide (and hinge) joints, links as spatial and fixed tendons"
 PACKAGE = "mujoco"
-CAPABILITIES = ("runtime-edits", "kinematic-bodies", "tearing", "link-forces")
+CAPABILITIES = (
+    "runtime-edits",
+    "kinematic-bodies",
+    "kinematic-meshes",
+    "kinematic-models",
+    "tearing",
+    "link-forces",
+)
 
 # The options under which the scripted grasp holds the cloth (the grasp uses them unless told
 # otherwise): at the defaults the cloth's rotating nodes (1 cm colliders on 5 cm) are too stiff

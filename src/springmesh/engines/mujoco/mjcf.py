@@ -48,6 +48,10 @@ from springmesh.scene import Box, RigidObject, Scene, Sphere
 
 NODE_CONTACT = 'contype="1" conaffinity="2"'
 OTHER_CONTACT = 'contype="3" conaffinity="3"'
+# A model put beside the material (a gripper's own): its collision geoms meet the nodes
+# (1 / 2) and the other geoms (3 / 3), never each other (robosuite's 2F-85 base sits 19 mm
+# inside its own knuckles).
+MODEL_CONTYPE, MODEL_CONAFFINITY = 2, 1
 # The suffix of a Unity Spring Joint's damper tendon (see the module's docstring).
 DAMPER_TENDON = "_damper"
 HINGES = (("x", "1 0 0"), ("z", "0 0 1"), ("y", "0 1 0"))  # a rotating node's, in order
@@ -57,6 +61,17 @@ def contact_params(s: Options) -> tuple[list[float], list[float]]:
     """Every contact's solref and solimp, as MuJoCo reads them."""
     d = s.contact_impedance
     return [s.contact_timeconst, s.contact_dampratio], [min(0.9, d), d, 0.001, 0.5, 2.0]
+
+
+def model_contacts(spec, options: Options | None = None) -> None:
+    """Every collision geom of ``spec`` (a ``mujoco.MjSpec`` of a model to put beside the
+    material) on the model's contact type (MODEL_CONTYPE), with the material's solref and
+    solimp; visual geoms (contype and conaffinity 0) stay as they are."""
+    solref, solimp = contact_params(options or Options())
+    for g in spec.geoms:
+        if g.contype or g.conaffinity:
+            g.contype, g.conaffinity = MODEL_CONTYPE, MODEL_CONAFFINITY
+            g.solref, g.solimp = solref, solimp
 
 
 def contact_xml(s: Options) -> str:

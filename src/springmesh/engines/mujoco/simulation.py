@@ -30,6 +30,7 @@ from springmesh.engines.mujoco import Options, mjcf
 from springmesh.engines.protocol import (
     State,
     StepDiagnostics,
+    check_hull,
     check_node_forces,
     check_pad,
     check_pin_edit,
@@ -38,12 +39,18 @@ from springmesh.engines.protocol import (
     drop_position,
     unturned,
 )
-from springmesh.errors import check_index
+from springmesh.errors import ParameterError, UnsupportedSceneError, check_index, check_real
 from springmesh.links import laws
 from springmesh.rotations import slerp
 from springmesh.scene import RigidObject, Scene
 
 PIN_ARMATURE = 1e9  # times the node's mass (inertia): a pinned node does not yield in a step
+# A kinematic body's dofs (pads, models) [kg, kg m^2]: at 1e9 MuJoCo's solver kicked the node
+# between the Franka hand's model pads, and the SmartGripper's mesh pads, at first contact
+# (its velocity grew 4-40x a substep, the node flew off; box pads happened to hold); 1e6 is
+# stable for all, box pads grasp as at 1e9, and 20 N moves a pad 2.5e-8 m/s in a substep,
+# undone by the drive after it.
+KINEMATIC_ARMATURE = 1e6
 # h*sqrt(k_max/m) above which MuJoCo's explicit springs are flagged: a node joins up to eight
 # links, so its own frequency is up to about 3x one link's, and semi-implicit Euler needs
 # h*omega < 2.
@@ -74,6 +81,7 @@ class MujocoSimulation:
         self._blown = False
         self._added: list[RigidObject] = []
         self._pads: list[np.ndarray] = []  # each kinematic box's target pose (7,)
+        self._models: list[_Model] = []  # kinematic articulated models (a gripper's own)
         self._forces = np.zeros((top.n_nodes, 3))
         self._pinned = scene.fixed.copy()
         self._pin_at: dict[int, np.ndarray] = {}  # run-time pins: node -> its qpos values
@@ -131,6 +139,13 @@ class MujocoSimulation:
         self._obj_of[obj_body] = np.arange(k)
         self._pad_of = np.full(nb, -1)
         self._pad_of[self._pad_body] = np.arange(len(self._pads))
+        self._group_of = np.full(nb, -1)  # body -> its kinematic model's group (all models')
+        first = 0
+        for km in self._models:
+            km.locate(m)
+            for g, bodies in enumerate(km.group_bodies):
+                self._group_of[bodies] = first + g
+            first += len(km.groups)
         # Tendons of each built link, in the order mjcf writes them.
         b = len(self._built)
         self._ten_link = np.arange(b)  # the link's own tendon (spring or linear drive)
@@ -151,7 +166,10 @@ class MujocoSimulation:
             arm[dofs[:3]] = PIN_ARMATURE * mat.node_mass
             arm[dofs[3:]] = PIN_ARMATURE * links.node_inertia(mat, self.scene.topology)
         for v in self._v_pad:  # a kinematic box: its 6 dofs do not yield either
-            arm[v : v + 6] = PIN_ARMATURE
+            arm[v : v + 6] = KINEMATIC_ARMATURE
+        for km in self._models:  # nor do a kinematic model's root and joints
+            arm[km.v_root : km.v_root + 6] = KINEMATIC_ARMATURE
+            arm[km.v_joint] = KINEMATIC_ARMATURE
         m.dof_armature[:] = arm
         self._set_coefficients()
 
@@ -187,8 +205,8 @@ class MujocoSimulation:
         m, d = self.model, self.data
         mat = self.scene.material
         sub = self.options.substeps
-        per_step = bool(self._pin_at or self._pads) or mat.strain_dependent or mat.tears
-        per_step |= self._band is not None
+        per_step = bool(self._pin_at or self._pads or self._models)
+        per_step |= mat.strain_dependent or mat.tears or self._band is not None
         if not per_step and not self._blown:
             before = d.warning[_BADQACC].number
             mujoco.mj_step(m, d, nstep=int(n) * sub)
@@ -237,9 +255,28 @@ class MujocoSimulation:
         return Rotation.from_euler("XZY", angles).as_quat(scalar_first=True)
 
     def _kinematic_start(self) -> list[np.ndarray]:
-        """Where each kinematic box is at the start of a step (its pose, 7)."""
+        """Where each kinematic box is at the start of a step (its pose, 7), then each
+        kinematic model (its root's pose, then its joints' values)."""
         q = self.data.qpos
-        return [q[a : a + 7].copy() for a in self._q_pad]
+        return [q[a : a + 7].copy() for a in self._q_pad] + [
+            np.concatenate([q[km.q_root : km.q_root + 7], q[km.q_joint]]) for km in self._models
+        ]
+
+    def _drive_free(self, q: int, v: int, start, target, frac: float, hold: bool) -> None:
+        """A kinematic free joint (qpos at ``q``, qvel at ``v``) ``frac`` of the way from pose
+        ``start`` to ``target`` (7 each): see :meth:`_drive_kinematics`."""
+        qpos, qvel = self.data.qpos, self.data.qvel
+        h = self.model.opt.timestep
+        at = start[:3] + frac * (target[:3] - start[:3])
+        turn = slerp(start[3:7], target[3:7], frac)
+        if hold:  # the armature keeps it on course; only the step's end is put exact
+            if frac == 1.0:
+                qpos[q : q + 3], qpos[q + 3 : q + 7] = at, turn
+            return
+        qvel[v : v + 3] = (at - qpos[q : q + 3]) / h
+        now = Rotation.from_quat(qpos[q + 3 : q + 7], scalar_first=True)
+        rel = now.inv() * Rotation.from_quat(turn, scalar_first=True)
+        qvel[v + 3 : v + 6] = rel.as_rotvec() / h  # a free joint's: in the body frame
 
     def _drive_kinematics(self, start: list[np.ndarray], frac: float, hold: bool = False) -> None:
         """The pinned nodes and kinematic boxes, ``frac`` of the way through a step: before a
@@ -251,17 +288,14 @@ class MujocoSimulation:
         qpos, qvel = self.data.qpos, self.data.qvel
         h = self.model.opt.timestep
         for i, target in enumerate(self._pads):
-            q, v = self._q_pad[i], self._v_pad[i]
-            at = start[i][:3] + frac * (target[:3] - start[i][:3])
-            turn = slerp(start[i][3:], target[3:], frac)
-            if hold:  # the armature keeps it on course; only the step's end is put exact
-                if frac == 1.0:
-                    qpos[q : q + 3], qpos[q + 3 : q + 7] = at, turn
-                continue
-            qvel[v : v + 3] = (at - qpos[q : q + 3]) / h
-            now = Rotation.from_quat(qpos[q + 3 : q + 7], scalar_first=True)
-            rel = now.inv() * Rotation.from_quat(turn, scalar_first=True)
-            qvel[v + 3 : v + 6] = rel.as_rotvec() / h  # a free joint's: in the body frame
+            self._drive_free(self._q_pad[i], self._v_pad[i], start[i], target, frac, hold)
+        for km, begin in zip(self._models, start[len(self._pads) :], strict=True):
+            self._drive_free(km.q_root, km.v_root, begin, km.target, frac, hold)
+            want = begin[7:] + frac * (km.target[7:] - begin[7:])
+            if not hold:
+                qvel[km.v_joint] = (want - qpos[km.q_joint]) / h
+            elif frac == 1.0:
+                qpos[km.q_joint] = want
         for i, pin in self._pin_at.items():
             want = pin.copy()
             if i in self._drag:
@@ -506,15 +540,34 @@ class MujocoSimulation:
         free body of huge armature, driven to its target each step with the velocity that
         takes it there, and put exactly there after the step."""
         h = check_pad(half_size, friction)
+        return self._add_pad(position, quaternion, friction, type=mujoco.mjtGeom.mjGEOM_BOX,
+                             size=h)  # fmt: skip
+
+    def add_kinematic_mesh(
+        self,
+        vertices,
+        position,
+        quaternion=(1.0, 0.0, 0.0, 0.0),
+        friction: float = 1.0,
+        name: str = "pad",
+    ) -> int:
+        """A kinematic body of the convex hull of ``vertices`` (MuJoCo's mesh collision is
+        its hull), among the kinematic boxes; its index."""
+        v = check_hull(vertices, friction)
+        i = len(self._pads)
+        self.spec.add_mesh(name=f"pad_{i}", uservert=v.ravel().tolist())
+        return self._add_pad(position, quaternion, friction, type=mujoco.mjtGeom.mjGEOM_MESH,
+                             meshname=f"pad_{i}")  # fmt: skip
+
+    def _add_pad(self, position, quaternion, friction: float, **geom) -> int:
         at, q = check_point("position", position), check_quaternion(quaternion)
         i = len(self._pads)
         solref, solimp = mjcf.contact_params(self.options)
         body = self.spec.worldbody.add_body(name=f"pad_{i}", pos=at, quat=q, gravcomp=1.0)
         body.add_freejoint(name=f"pad_{i}")
         body.add_geom(
-            name=f"pad_{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=h, mass=1.0,
-            friction=[friction, 0, 0], condim=3, contype=3, conaffinity=3,
-            solref=solref, solimp=solimp,
+            name=f"pad_{i}", mass=1.0, friction=[friction, 0, 0], condim=3, contype=3,
+            conaffinity=3, solref=solref, solimp=solimp, **geom,
         )  # fmt: skip
         # As a PhysX kinematic body, a pad does not meet the static world (the ground).
         self.spec.add_exclude(bodyname1="world", bodyname2=f"pad_{i}")
@@ -538,3 +591,116 @@ class MujocoSimulation:
         touched: list[set[int]] = [set() for _ in self._pads]
         forces = self._net_forces(self._pad_of, len(self._pads), touched)
         return forces, touched
+
+    # -- KinematicModels ------------------------------------------------------------------
+    def add_kinematic_model(
+        self,
+        text: str,
+        position,
+        quaternion,
+        joints,
+        groups,
+        name: str = "model",
+    ) -> int:
+        """A model read whole (MJCF, or URDF) attached beside the material, moved
+        kinematically as a pad is: its root body floats on a free joint, it and every joint
+        of huge armature, driven to their targets each step; its index.
+
+        What would fight the imposed motion is taken out: actuators, tendons (the 2F-85's
+        couplers), equality constraints, joint limits, damping, friction loss and springs;
+        gravity is compensated. Its collision geoms get this engine's contact (solref,
+        solimp, condim 3; the model's friction kept) and meet the nodes and objects, never
+        each other (robosuite's 2F-85 base is 19 mm into its own knuckles) nor the static
+        world (as a pad)."""
+        at, q = check_point("position", position), check_quaternion(quaternion)
+        i = len(self._models)
+        prefix = f"{name}_{i}/"
+        try:
+            child = mujoco.MjSpec.from_string(text)
+        except ValueError as e:
+            raise ParameterError("model", name, f"must be MJCF or URDF MuJoCo reads: {e}") from e
+        root = child.worldbody.first_body()
+        if root is None:
+            raise ParameterError("model", name, "has no body")
+        for element in (*child.actuators, *child.tendons, *child.equalities, *child.sensors,
+                        *child.keys):  # fmt: skip
+            child.delete(element)
+        scalar = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+        for j in child.joints:
+            if j.type not in scalar:
+                raise UnsupportedSceneError(
+                    f"kinematic model {name!r}: joint {j.name!r} is not a hinge or a slide"
+                )
+            j.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+            j.damping, j.stiffness = np.zeros(3), np.zeros(3)  # MuJoCo 4.1: polynomials
+            j.frictionloss, j.armature = 0.0, 0.0
+        bodies = [b for b in child.bodies if b.name != "world"]
+        for b in bodies:
+            b.gravcomp = 1.0
+        mjcf.model_contacts(child, self.options)
+        for g in child.geoms:
+            if g.contype or g.conaffinity:
+                g.condim = 3  # as every contact of this engine's
+        names = [b.name for b in bodies]
+        groups = tuple(tuple(str(b) for b in g) for g in groups)
+        for g in groups:
+            if not set(g) <= set(names):
+                raise ParameterError("groups", g, f"must name bodies of the model: {names}")
+        km = _Model(prefix, [j.name for j in child.joints], groups)
+        km.target = np.concatenate([at, q, km.values(joints)])  # refuses an unknown joint
+        root.add_freejoint(name="root")
+        self.spec.attach(child, frame=self.spec.worldbody.add_frame(), prefix=prefix)
+        for b in names:
+            self.spec.add_exclude(bodyname1="world", bodyname2=prefix + b)
+        self._models.append(km)
+        self._recompile()
+        self.data.qpos[km.q_root : km.q_root + 7] = km.target[:7]
+        self.data.qpos[km.q_joint] = km.target[7:]
+        self.data.qvel[km.v_root : km.v_root + 6] = 0.0
+        self.data.qvel[km.v_joint] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        return i
+
+    def set_kinematic_model_target(self, index: int, position, quaternion, joints) -> None:
+        """Where model ``index``'s root and joints will be after the next step."""
+        km = self._models[check_index("kinematic model", index, len(self._models))]
+        at, q = check_point("position", position), check_quaternion(quaternion)
+        km.target = np.concatenate([at, q, km.values(joints)])
+
+    def kinematic_model_forces(self, index: int) -> tuple[np.ndarray, list[set[int]]]:
+        """(G, 3) contact force on each body group of model ``index`` over the last step [N],
+        and the nodes each group touched."""
+        check_index("kinematic model", index, len(self._models))
+        count = sum(len(km.groups) for km in self._models)
+        touched: list[set[int]] = [set() for _ in range(count)]
+        forces = self._net_forces(self._group_of, count, touched)
+        first = sum(len(km.groups) for km in self._models[:index])
+        part = slice(first, first + len(self._models[index].groups))
+        return forces[part], touched[part]
+
+
+class _Model:
+    """A kinematic model's names and, after each compile (:meth:`locate`), its indices."""
+
+    def __init__(self, prefix: str, joints: list[str], groups: tuple[tuple[str, ...], ...]):
+        self.prefix, self.joints, self.groups = prefix, joints, groups
+        self.target = np.zeros(7 + len(joints))  # root pose, then the joints' values
+
+    def values(self, joints) -> np.ndarray:
+        """The joints' values in model order from a name -> value mapping (others: 0)."""
+        out = np.zeros(len(self.joints))
+        for name, value in dict(joints).items():
+            if name not in self.joints:
+                raise ParameterError("joint", name, f"is not one of {self.joints}")
+            out[self.joints.index(name)] = check_real(f"joint {name}", value)
+        return out
+
+    def locate(self, m) -> None:
+        root = m.joint(self.prefix + "root")
+        self.q_root, self.v_root = int(root.qposadr[0]), int(root.dofadr[0])
+        ids = [m.joint(self.prefix + j).id for j in self.joints]
+        self.q_joint = m.jnt_qposadr[ids].astype(int)
+        self.v_joint = m.jnt_dofadr[ids].astype(int)
+        self.group_bodies = [
+            np.array([m.body(self.prefix + b).id for b in g], int) for g in self.groups
+        ]

@@ -14,7 +14,9 @@ from springmesh.scene import Scene
 
 SUMMARY = "PhysX 5 through SAPIEN: nodes as rigid bodies, links as distance or D6 joints"
 PACKAGE = "sapien"
-CAPABILITIES = ("runtime-edits", "kinematic-bodies", "tearing", "link-forces")
+CAPABILITIES = (
+    "runtime-edits", "kinematic-bodies", "kinematic-meshes", "tearing", "link-forces",
+)  # fmt: skip
 # Option sets that reports run side by side where an experiment compares solver settings.
 VARIANTS: tuple[dict, ...] = ({"profile": "unity"}, {"profile": "accurate"})
 

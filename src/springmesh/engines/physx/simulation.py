@@ -24,6 +24,7 @@ from springmesh.engines.physx import PROFILES, Options
 from springmesh.engines.protocol import (
     State,
     StepDiagnostics,
+    check_hull,
     check_node_forces,
     check_pad,
     check_pin_edit,
@@ -390,6 +391,26 @@ class PhysxSimulation:
         h = check_pad(half_size, friction)
         at, q = check_point("position", position), check_quaternion(quaternion)
         shape = px.PhysxCollisionShapeBox(h.tolist(), px.PhysxMaterial(friction, friction, 0.0))
+        return self._add_kinematic(shape, at, q, name)
+
+    def add_kinematic_mesh(
+        self,
+        vertices: np.ndarray,
+        position: np.ndarray | tuple[float, float, float],
+        quaternion: np.ndarray | tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
+        friction: float = 1.0,
+        name: str = "pad",
+    ) -> int:
+        """A kinematic body of the convex hull of ``vertices`` (PhysX cooks it, at most 255
+        vertices), among the kinematic boxes; returns its index."""
+        v = check_hull(vertices, friction)
+        at, q = check_point("position", position), check_quaternion(quaternion)
+        shape = px.PhysxCollisionShapeConvexMesh(
+            v.astype(np.float32), np.ones(3, np.float32), px.PhysxMaterial(friction, friction, 0.0)
+        )
+        return self._add_kinematic(shape, at, q, name)
+
+    def _add_kinematic(self, shape, at: np.ndarray, q: np.ndarray, name: str) -> int:
         self._configure_shape(shape, OTHER_GROUPS)  # "other" groups: it meets the nodes
         body = px.PhysxRigidDynamicComponent()
         body.attach(shape)
