@@ -583,9 +583,9 @@ def _scatter_run(G, W, l0, L, a0, b0, rows):
 @njit(inline="always")
 def _scatter_ends(G, Wa, Wb, l0, L, a0, b0):
     """G[:, a] -= Wa[:, l], G[:, b] += Wb[:, l] over a run, 3 rows: a joint's rotations, where
-    b's share (the drive's and its anchor's torque) is summed per link first, which saves
-    a pass over the run against _scatter_run and a pass of its own (the CJ product on the
-    paper's mesh: 38 -> 31 us of scatter, measured)."""
+    b's share (the angular drive's and its anchor's torque) is summed per link first: two
+    passes over the run where _scatter_run and a pass of its own took three (the CJ product
+    on the paper's mesh 94 -> 84 us, measured)."""
     for d in range(3):
         for i in range(L):
             G[d, a0 + i] -= Wa[d, l0 + i]
@@ -841,8 +841,8 @@ def evaluate(u, u0, nodes, springs, joints, bodies, contacts, work, grad, first)
                 g1 = -h * (ad[2] + cs[li] * ty)
                 g2 = -h * (ad[3] + cs[li] * tz)
                 link_g[0, li], link_g[1, li], link_g[2, li] = g0, g1, g2
-                # b's rotation: the drive's -g' and, as the parent's rotation moves its anchor
-                # (d(rho x w)/dw = [rho]x, J^T g = g x rho), g x rho, in one array
+                # b's rotation: its share of the angular drive and, as the parent's rotation
+                # moves its anchor (d(rho x w)/dw = [rho]x, J^T g = g x rho), g x rho
                 link_t[0, li] = gy * pz - gz * py + g0
                 link_t[1, li] = gz * px - gx * pz + g1
                 link_t[2, li] = gx * py - gy * px + g2
