@@ -1074,6 +1074,24 @@ def _contact_nodes(contacts, ci):
     return 0, -1, -1, -1
 
 
+@njit(inline="always")
+def _rotation_blocks_1(i, rot_blocks, cross, diag_r, diag_x):
+    """Rotating node i's rotation block and translation-rotation block, the links' alone."""
+    for e in range(6):
+        rot_blocks[i, e] = diag_r[i, e]
+    for p in range(3):
+        for q in range(3):
+            cross[i, p, q] = diag_x[i, p, q]
+
+
+@njit(inline="always")
+def _zero_if_fixed(node_inv, free, i):
+    """A fixed node's inverse block zero: no solve moves it."""
+    if not free[i]:
+        for e in range(6):
+            node_inv[e, i] = 0.0
+
+
 @kernel
 def preconditioner(h, n_rot, bodies, contacts, work, free, buf, whole):
     """Inverses of the Hessian's diagonal blocks, into ``buf`` (a Scratch): 3x3 per node
@@ -1096,11 +1114,7 @@ def preconditioner(h, n_rot, bodies, contacts, work, free, buf, whole):
             for i in range(n):
                 scratch[e, i] = diag[e, i]
         for i in range(n_rot):
-            for e in range(6):
-                rot_blocks[i, e] = diag_r[i, e]
-            for p in range(3):
-                for q in range(3):
-                    cross[i, p, q] = diag_x[i, p, q]
+            _rotation_blocks_1(i, rot_blocks, cross, diag_r, diag_x)
     else:  # the contacts' nodes back to their links' blocks
         for ci in range(n_contacts):
             k, i0, i1, i2 = _contact_nodes(contacts, ci)
@@ -1109,11 +1123,7 @@ def preconditioner(h, n_rot, bodies, contacts, work, free, buf, whole):
                 for e in range(6):
                     scratch[e, i] = diag[e, i]
                 if n_rot > 0:
-                    for e in range(6):
-                        rot_blocks[i, e] = diag_r[i, e]
-                    for p in range(3):
-                        for q in range(3):
-                            cross[i, p, q] = diag_x[i, p, q]
+                    _rotation_blocks_1(i, rot_blocks, cross, diag_r, diag_x)
     body_off = 3 * n + 3 * n_rot
     hh = h * h
     blocks, body_mass = buf.blocks, bodies[0]
@@ -1152,9 +1162,7 @@ def preconditioner(h, n_rot, bodies, contacts, work, free, buf, whole):
         if n_rot == 0:
             _sym_inverse_columns(scratch, node_inv)
             for i in range(n):
-                if not free[i]:
-                    for e in range(6):
-                        node_inv[e, i] = 0.0
+                _zero_if_fixed(node_inv, free, i)
         else:
             w, sym = buf.w, buf.sym
             _coupled_inverse(scratch, rot_blocks, cross, free, node_inv, coupled_inv, w, sym)
@@ -1165,9 +1173,7 @@ def preconditioner(h, n_rot, bodies, contacts, work, free, buf, whole):
                 i = i0 if t == 0 else (i1 if t == 1 else i2)
                 if n_rot == 0:
                     _sym_inverse_column(scratch, node_inv, i)
-                    if not free[i]:
-                        for e in range(6):
-                            node_inv[e, i] = 0.0
+                    _zero_if_fixed(node_inv, free, i)
                 else:
                     _coupled_inverse_1(
                         i, n, scratch, rot_blocks, cross, free, node_inv, coupled_inv, buf.w,

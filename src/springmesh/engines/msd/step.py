@@ -91,13 +91,9 @@ Memory = namedtuple(
     ["keys", "slip", "lam", "index", "force", "triangle", "order",
      "found_i", "found_f", "found_t", "found_w"],
 )  # fmt: skip
-# The link passes' arrays, sized by the mesh (solver.StepWork without the contacts' arrays,
-# which are the Buffers', sized by the contacts' capacity).
-Work = namedtuple(
-    "Work",
-    ["damp_n", "damp_c", "spring_h", "rho", "joint_h", "joint_ht", "diag", "diag_r", "diag_x",
-     "link_scratch", "energy", "acts", "limit_acts", "switched"],
-)  # fmt: skip
+# The link passes' arrays, sized by the mesh: solver.StepWork without the contacts' arrays,
+# which are the Buffers', sized by the contacts' capacity.
+Work = namedtuple("Work", [f for f in sv.StepWork._fields if f not in ("contact_s", "contact_f")])
 # The step's work arrays (sized by the simulation and the contacts' capacity, made anew when
 # either changes): the step's problem as the solver takes it (velocities, positions and
 # forces component-major, node and body rotations, body mass matrices and forces, the
