@@ -8,6 +8,11 @@ joints, a 10 kg cube of edge 4 m, after 20 steps (``--paper --warmup 100``: the 
 workload's; ``--cells 20 --size 10 --cube 2 1``: one scene of the batch workload). Pin it
 to one core (``taskset -c 0``) to compare runs. The loops compile on the first run (a
 minute or two).
+
+``--breakdown`` times the step's own parts where they run, inside a compiled copy of
+``step.advance``'s loop (without its kinematic plan), with the processor's cycle counter
+around each: the contacts (begin), the step's problem (prepare), the solve, and the
+finish; the glue is begin, prepare and finish, the solve is the physics' own work.
 """
 
 from __future__ import annotations
@@ -16,6 +21,9 @@ import argparse
 import time
 
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from springmesh import engines
 from springmesh.engines.msd import solver as sv
@@ -76,6 +84,74 @@ def _prepare(n, model, nodes, bodies, layout, mem, counters, buf, count):
         kernel._prepare(model, nodes, bodies, layout, mem, counters, buf, count)
 
 
+@intrinsic
+def _cycles(typingctx):
+    """The processor's cycle counter (llvm.readcyclecounter: rdtsc on x86)."""
+
+    def codegen(context, builder, signature, args):
+        fn = builder.module.declare_intrinsic(
+            "llvm.readcyclecounter", fnty=ir.FunctionType(ir.IntType(64), [])
+        )
+        return builder.call(fn, [])
+
+    return types.uint64(), codegen
+
+
+def _timed_loop(sources: str):
+    """step.advance's loop, timed part by part, cached as advance is: with the digest of the
+    sources it inlines among its closure's values (step.sources_digest), so that a cached
+    copy never keeps an old solver inside."""
+
+    @sv.njit(cache=True, refcounts=False)
+    def advance_timed(steps, model, nodes, bodies, layout, mem, counters, work, stats, totals,
+                      buf, cycles):  # fmt: skip
+        """step.advance's loop without its plan, the cycles of each part added to
+        ``cycles``; returns the steps made (it stops, as advance does, where the contacts
+        need more room)."""
+        if not sources:
+            raise ValueError("no sources")
+        for s in range(steps):
+            t0 = _cycles()
+            count = kernel._begin(model, nodes, bodies, layout, mem, buf)
+            if count > mem.found_i.shape[0]:
+                return s
+            t1 = _cycles()
+            kernel._prepare(model, nodes, bodies, layout, mem, counters, buf, count)
+            args = kernel._arguments(model, layout, mem, work, stats, buf, count)
+            t2 = _cycles()
+            sv.solve_step(*args)
+            t3 = _cycles()
+            kernel._finish(model, nodes, bodies, layout, mem, counters, totals, args, buf)
+            t4 = _cycles()
+            cycles[0] += t1 - t0
+            cycles[1] += t2 - t1
+            cycles[2] += t3 - t2
+            cycles[3] += t4 - t3
+        return steps
+
+    return advance_timed
+
+
+def breakdown(sim, n: int) -> None:
+    """Where a step's time goes inside step(n): begin, prepare, solve, finish."""
+    args = sim._kernel_args()
+    totals, cycles = args[8], np.zeros(4, np.uint64)
+    advance_timed = _timed_loop(kernel.sources_digest())
+    advance_timed(1, *args, cycles)  # compiled (or loaded) here
+    cycles[:] = 0
+    t0, before = time.perf_counter(), totals.copy()
+    made = advance_timed(n, *args, cycles)
+    if made < n:
+        raise SystemExit(f"the contacts outgrew their room after {made} steps: fewer --repeats")
+    us = (time.perf_counter() - t0) / n * 1e6
+    newton, cg = (totals[[kernel.NEWTON, kernel.CG]] - before[[kernel.NEWTON, kernel.CG]]) / n
+    print(f"{'step (a copy of advance)':28s} {us:9.2f} us  Newton {newton:.2f}, CG {cg:.1f} a step")
+    for name, c in zip(("begin (contacts)", "prepare", "solve", "finish"), cycles, strict=True):
+        print(f"  {name:26s} {c / cycles.sum() * us:9.2f} us")
+    glue = (cycles[0] + cycles[1] + cycles[3]) / cycles.sum()
+    print(f"  {'glue (all but the solve)':26s} {glue * us:9.2f} us ({glue:.0%})")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cells", type=int, default=5)
@@ -88,13 +164,19 @@ def main() -> None:
     p.add_argument(
         "--paper", action="store_true", help="the paper workload's scene (SJ: rotation frozen)"
     )
+    p.add_argument("--breakdown", action="store_true", help="begin, prepare, solve and finish "
+                   "timed inside the step loop (the glue and the physics)")  # fmt: skip
     a = p.parse_args()
     top = grid((a.cells, a.cells), size=(a.size, a.size))
     extra = {"freeze_rotation": True} if a.paper and a.joint == "spring" else {}
     mat = Material(joint=a.joint, spring_model="unity", **extra)
-    sim = engines.build(Scene(top, mat, (Box(edge=a.cube[0], mass=a.cube[1]),)), "msd")
+    scene = Scene(top, mat, (Box(edge=a.cube[0], mass=a.cube[1]),))
+    sim = engines.build(scene, "msd")
     sim.step(a.warmup)
     n = a.repeats
+    if a.breakdown:  # the same steps as the line below times, in a twin made before them
+        twin = engines.build(scene, "msd")
+        twin.step(a.warmup)
     d0 = sim.diagnostics.steps, sim.diagnostics.newton_iterations, sim.diagnostics.cg_iterations
     t0 = time.perf_counter()
     sim.step(n)
@@ -102,6 +184,9 @@ def main() -> None:
     print(f"{'step (inside step(n))':28s} {(time.perf_counter() - t0) / n * 1e6:9.2f} us  "
           f"Newton {(d.newton_iterations - d0[1]) / n:.2f}, CG {(d.cg_iterations - d0[2]) / n:.1f}"
           " a step")  # fmt: skip
+    if a.breakdown:
+        breakdown(twin, n)
+        return
     args = sim._step_problem()
     guess = args[0].copy()
     grad, p_, out = np.zeros_like(guess), np.ones_like(guess), np.zeros_like(guess)

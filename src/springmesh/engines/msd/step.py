@@ -397,7 +397,8 @@ def _prepare(model, nodes, bodies, layout, mem, counters, buf, count):
     pinned, pinned_rot = layout.pinned_dofs, layout.pinned_rot_dofs
     for t in range(pinned.shape[0]):
         j = pinned[t]
-        u0[j] = nodes.pin_velocity[j % n, j // n]
+        d = 0 if j < n else (1 if j < 2 * n else 2)  # j's component, without dividing by n
+        u0[j] = nodes.pin_velocity[j - d * n, d]
     for t in range(pinned_rot.shape[0]):
         u0[pinned_rot[t]] = 0.0
     last = layout.last_change
