@@ -137,8 +137,7 @@ def breakdown(sim, n: int) -> None:
     args = sim._kernel_args()
     totals, cycles = args[8], np.zeros(4, np.uint64)
     advance_timed = _timed_loop(kernel.sources_digest())
-    advance_timed(1, *args, cycles)  # compiled (or loaded) here
-    cycles[:] = 0
+    advance_timed(0, *args, cycles)  # compiled (or loaded) here, no step made
     t0, before = time.perf_counter(), totals.copy()
     made = advance_timed(n, *args, cycles)
     if made < n:
