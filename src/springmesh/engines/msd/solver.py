@@ -1327,7 +1327,9 @@ def dot(a, b):
 
 @njit(inline="always")
 def with_contacts(work, contact_s, contact_f):
-    """``work`` with other arrays for the contacts' blocks and forces (a trial point's)."""
+    """A StepWork of ``work``'s link arrays and these contacts' blocks and forces: from
+    step.Work (which has every field but the contacts') for a step, from a StepWork for
+    its trial point."""
     return StepWork(
         work.damp_n, work.damp_c, work.spring_h, work.rho, work.joint_h, work.joint_ht,
         work.diag, work.diag_r, work.diag_x, contact_s, contact_f, work.link_scratch,

@@ -308,12 +308,7 @@ def _arguments(model, layout, mem, work, stats, buf, C):
         model.h, model.n_rot, model.node_mass, model.node_drag, model.node_inertia,
         model.node_angular_drag, buf.x0, buf.force, buf.rot_c,
     )  # fmt: skip
-    w = work
-    step_work = sv.StepWork(
-        w.damp_n, w.damp_c, w.spring_h, w.rho, w.joint_h, w.joint_ht, w.diag, w.diag_r,
-        w.diag_x, buf.contact_s[:C], buf.contact_f[:C], w.link_scratch, w.energy, w.acts,
-        w.limit_acts, w.switched,
-    )  # fmt: skip
+    step_work = sv.with_contacts(work, buf.contact_s[:C], buf.contact_f[:C])
     settings = (
         model.tol, model.rtol, model.max_newton, model.max_cg,
         int(stats[0]),  # the last step's Newton iterations (solve_step's first forcing)
